@@ -1,0 +1,1 @@
+"""Subcommands of ``lateral-line``, one module each (see ``lateral_line_estimator.cli``)."""

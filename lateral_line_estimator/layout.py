@@ -1,0 +1,104 @@
+"""
+The fixed layout shared by every part of the package: sensors, states, units, grids.
+
+Everything here is in SI units (m, rad, Hz, Pa). Degrees and millimetres appear only in
+reports, through ``StateSpec.report_scale``.
+"""
+
+from dataclasses import dataclass, fields
+import math
+
+import numpy as np
+
+#: The nine pressure sensors in the fixed order of every array: nose, left flank front
+#: to back, right flank front to back.
+SENSORS = ('P0', 'PL1', 'PL2', 'PL3', 'PL4', 'PR1', 'PR2', 'PR3', 'PR4')
+
+#: ROS topic leaf per sensor (``pressure/<name>``).
+SENSOR_TOPICS = tuple(name.lower() for name in SENSORS)
+
+#: The seven relative states in the fixed order of ``relative_states``.
+STATES = ('d', 'A', 'f', 'phi', 'alpha', 'beta', 'gamma')
+
+#: Dataset columns of the study's protocol, in order.
+STUDY_COLUMNS = ('state', 'value', 'recording', 'sample', *SENSORS)
+
+#: IMU columns that may follow the pressure columns of a dataset: accelerometer in
+#: m/s^2 and gyro in rad/s, body axes (x forward, y left, z up).
+IMU_COLUMNS = ('ax', 'ay', 'az', 'gx', 'gy', 'gz')
+
+
+def _grid(start, stop, step, scale=1.0):
+    count = int(round((stop - start) / step)) + 1
+    return tuple(round(start + i * step, 10) * scale for i in range(count))
+
+
+@dataclass(frozen=True)
+class StateSpec:
+    """One relative state: name, meaning, SI unit, study grid and nominal value."""
+
+    name: str
+    description: str
+    unit: str
+    report_unit: str
+    report_scale: float
+    grid: tuple
+    nominal: float
+
+    def to_report(self, value):
+        """Convert an SI value (or array) to the report unit (deg or mm)."""
+        return np.asarray(value) * self.report_scale
+
+
+DEG = math.pi / 180.0
+
+STATE_SPECS = {
+    spec.name: spec
+    for spec in (
+        StateSpec('d', 'vertical distance of the leader above the follower', 'm', 'mm',
+                  1000.0, _grid(-45, 45, 15, 1e-3), 0.0),
+        StateSpec('A', 'leader tail-beat (fin oscillating) amplitude', 'rad', 'deg',
+                  1 / DEG, _grid(0, 30, 2, DEG), 20 * DEG),
+        StateSpec('f', 'leader tail-beat (fin oscillating) frequency', 'Hz', 'Hz',
+                  1.0, _grid(0.5, 1.0, 0.1), 0.8),
+        StateSpec('phi', 'leader tail-beat (fin oscillating) offset', 'rad', 'deg',
+                  1 / DEG, _grid(-30, 30, 5, DEG), 0.0),
+        StateSpec('alpha', 'relative yaw', 'rad', 'deg', 1 / DEG, _grid(-90, 90, 10, DEG), 0.0),
+        StateSpec('beta', 'relative pitch', 'rad', 'deg', 1 / DEG, _grid(-20, 20, 5, DEG), 0.0),
+        StateSpec('gamma', 'relative roll', 'rad', 'deg', 1 / DEG, _grid(-50, 50, 10, DEG), 0.0),
+    )
+}
+
+
+@dataclass(frozen=True)
+class RelativeState:
+    """The leader's state relative to the follower, SI units (m, rad, Hz, rad x4)."""
+
+    d: float = STATE_SPECS['d'].nominal
+    A: float = STATE_SPECS['A'].nominal
+    f: float = STATE_SPECS['f'].nominal
+    phi: float = STATE_SPECS['phi'].nominal
+    alpha: float = STATE_SPECS['alpha'].nominal
+    beta: float = STATE_SPECS['beta'].nominal
+    gamma: float = STATE_SPECS['gamma'].nominal
+
+    def as_array(self):
+        """Return the seven values in ``STATES`` order."""
+        return np.array([getattr(self, name) for name in STATES], dtype=float)
+
+    @classmethod
+    def from_array(cls, values):
+        """Build from seven values in ``STATES`` order."""
+        return cls(**{name: float(v) for name, v in zip(STATES, values)})
+
+    def replace(self, **changes):
+        """Return a copy with some states changed (unknown names raise ``TypeError``)."""
+        values = {field.name: getattr(self, field.name) for field in fields(self)}
+        unknown = set(changes) - set(values)
+        if unknown:
+            raise TypeError(f'unknown state(s) {sorted(unknown)}; known: {list(STATES)}')
+        values.update(changes)
+        return RelativeState(**values)
+
+
+NOMINAL = RelativeState()
