@@ -56,6 +56,21 @@ class SmoothingSettings:
         return cls(**data)
 
 
+def tare_reference(still_pressures):
+    """
+    Return the per-sensor tare: the mean of samples taken in still water.
+
+    ``still_pressures`` is (T, 9) absolute pressure in Pa, flow and fin stopped, at the
+    posture the recording will hold. Subtracting the result turns absolute pressures
+    into hydrodynamic pressure variations (HPVs) relative to still water, which is what
+    the study's HPVs and the models are.
+    """
+    still_pressures = np.asarray(still_pressures, dtype=float)
+    if still_pressures.ndim != 2 or len(still_pressures) == 0:
+        raise ValueError('tare needs a (T, sensors) array with at least one still-water sample')
+    return still_pressures.mean(axis=0)
+
+
 def _weighted_sum(history, weights):
     """
     Sum ``weights[k] * history[-1 - k]`` in order k = 0, 1, ...; history is time-first.
