@@ -138,3 +138,222 @@ class StreamingSmoother:
             return _weighted_sum(self._history, self._weights)
         partial = self._weights[:len(self._history)]
         return _weighted_sum(self._history, partial / partial.sum())
+
+
+#: Standard gravity in m/s^2, the scale of the hydrostatic correction.
+STANDARD_GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class PretreatmentSettings:
+    """
+    The whole pretreatment of one bundle: tare, hydrostatic compensation, smoothing.
+
+    ``rate_hz`` is the sample rate in Hz; ``tare_samples`` the number of still-water
+    samples averaged for the tare; ``hydrostatic_compensation`` whether pressure is
+    corrected for the sensors' height changes from the accelerometer's gravity
+    direction; ``attitude_tau_s`` the time constant in s of the first-order low-pass
+    that takes gravity out of the accelerometer's noise and vibration;
+    ``water_density_kgpm3`` the density in kg/m^3 that turns height into pressure.
+    """
+
+    rate_hz: float = 50.0
+    smoothing: SmoothingSettings = SmoothingSettings()
+    tare_samples: int = 250
+    hydrostatic_compensation: bool = True
+    attitude_tau_s: float = 0.5
+    water_density_kgpm3: float = 998.0
+
+    def __post_init__(self):
+        if not (self.rate_hz > 0 and math.isfinite(self.rate_hz)):
+            raise ValueError(f'rate_hz must be a positive number of Hz, got {self.rate_hz}')
+        if isinstance(self.tare_samples, bool) or not isinstance(self.tare_samples, int) \
+                or self.tare_samples < 1:
+            raise ValueError(f'tare_samples must be a positive integer, got {self.tare_samples}')
+        if not (self.attitude_tau_s >= 0 and math.isfinite(self.attitude_tau_s)):
+            raise ValueError(f'attitude_tau_s must be >= 0 s, got {self.attitude_tau_s}')
+        if not (self.water_density_kgpm3 > 0 and math.isfinite(self.water_density_kgpm3)):
+            raise ValueError('water_density_kgpm3 must be positive, got '
+                             f'{self.water_density_kgpm3}')
+
+    @property
+    def attitude_gain(self):
+        """Return the low-pass gain per sample (1 = no filtering) of the gravity estimate."""
+        return 1.0 - math.exp(-1.0 / (self.attitude_tau_s * self.rate_hz)) \
+            if self.attitude_tau_s > 0 else 1.0
+
+    def to_dict(self):
+        """Plain dict for JSON files (manifests)."""
+        data = asdict(self)
+        data['smoothing'] = self.smoothing.to_dict()
+        return data
+
+    @classmethod
+    def from_dict(cls, data):
+        """Inverse of :meth:`to_dict`; unknown keys raise ``TypeError``."""
+        data = dict(data)
+        if 'smoothing' in data:
+            data['smoothing'] = SmoothingSettings.from_dict(data['smoothing'])
+        return cls(**data)
+
+
+def _unit_vectors(vectors):
+    """Return ``vectors`` (..., 3) scaled to unit length, written out so it is exact."""
+    norm = np.sqrt(vectors[..., 0] * vectors[..., 0] + vectors[..., 1] * vectors[..., 1]
+                   + vectors[..., 2] * vectors[..., 2])
+    return vectors / norm[..., None]
+
+
+class HydrostaticCompensator:
+    """
+    Pa correction per sensor for a posture change, from the gravity direction.
+
+    An absolute sensor reads ``-rho g h`` of its own height ``h``; a sensor 7 cm off the
+    body axis rolled by 10 deg moves about 12 mm, i.e. about 120 Pa, far above the flow
+    signal. With ``up`` the unit vector opposite to gravity in body axes (the
+    accelerometer's specific force direction), a sensor at body position ``r`` sits at
+    height ``r . up`` above the body centre. Adding ``rho g r . (up - up_tare)`` to the
+    tared pressure gives the pressure the sensor would read at the tare posture.
+    """
+
+    def __init__(self, geometry=None, water_density_kgpm3=998.0):
+        if geometry is None:
+            from lateral_line_estimator.geometry import DEFAULT_GEOMETRY
+            geometry = DEFAULT_GEOMETRY
+        self.sensor_positions_m = np.asarray(geometry.sensor_positions(), dtype=float)
+        if self.sensor_positions_m.shape != (9, 3):
+            raise ValueError('sensor positions must be (9, 3) in m, got '
+                             f'{self.sensor_positions_m.shape}')
+        self.water_density_kgpm3 = float(water_density_kgpm3)
+
+    def correction(self, up, up_tare):
+        """
+        Return the Pa to add to tared pressures, shape ``up.shape[:-1] + (9,)``.
+
+        ``up`` (..., 3) and ``up_tare`` (3,) are unit vectors in body axes.
+        """
+        change = np.asarray(up, dtype=float) - np.asarray(up_tare, dtype=float)
+        positions = self.sensor_positions_m
+        # Written out instead of a matrix product: BLAS may sum in another order for
+        # one sample than for many, and streaming must equal batch bit for bit.
+        height_change = (change[..., 0, None] * positions[:, 0]
+                         + change[..., 1, None] * positions[:, 1]
+                         + change[..., 2, None] * positions[:, 2])
+        return self.water_density_kgpm3 * STANDARD_GRAVITY_MPS2 * height_change
+
+
+def _low_pass_step(previous, sample, gain):
+    """Return the next first-order low-pass output; ``previous`` None starts at ``sample``."""
+    if previous is None:
+        return sample
+    return previous + gain * (sample - previous)
+
+
+class StreamPretreatment:
+    """
+    Raw frames in, smoothed HPVs out, sample by sample: the robot's pretreatment.
+
+    ``push(pressure_pa, accel_mps2)`` takes one frame's nine absolute pressures in Pa
+    (NaN for a missing sensor) and the accelerometer's specific force in m/s^2 (or
+    None without an IMU). It returns the nine smoothed HPVs in Pa, or None while the
+    tare is being taken or before any tare exists. A tare averages the next
+    ``settings.tare_samples`` frames, which must be still water; those frames then warm
+    up the smoother, so the first HPV after the tare already has a full window. The
+    result equals :func:`pretreat_recording` on the same samples.
+    """
+
+    def __init__(self, settings=PretreatmentSettings(), geometry=None):
+        self.settings = settings
+        self._compensator = HydrostaticCompensator(geometry, settings.water_density_kgpm3) \
+            if settings.hydrostatic_compensation else None
+        self._smoother = StreamingSmoother(settings.rate_hz, settings.smoothing)
+        self._up = None
+        self._tare_frames = None
+        self._tare_pa = None
+        self._up_tare = None
+
+    @property
+    def tared(self):
+        """Return True once a tare exists and none is being taken."""
+        return self._tare_pa is not None and self._tare_frames is None
+
+    @property
+    def taring(self):
+        """Return True while a tare is being taken."""
+        return self._tare_frames is not None
+
+    def start_tare(self):
+        """Begin a tare over the next ``tare_samples`` frames (the water must be still)."""
+        self._tare_frames = []
+
+    def push(self, pressure_pa, accel_mps2=None):
+        """Add one frame; return the smoothed HPVs (9,) in Pa or None (see the class)."""
+        pressure_pa = np.asarray(pressure_pa, dtype=float)
+        up = None
+        if self._compensator is not None and accel_mps2 is not None:
+            self._up = _low_pass_step(self._up, _unit_vectors(np.asarray(accel_mps2, float)),
+                                      self.settings.attitude_gain)
+            up = self._up
+        if self._tare_frames is not None:
+            self._tare_frames.append((pressure_pa, accel_mps2, up))
+            if len(self._tare_frames) == self.settings.tare_samples:
+                self._finish_tare()
+            return None
+        if self._tare_pa is None:
+            return None
+        return self._smoother.push(self._hpv(pressure_pa, up))
+
+    def _finish_tare(self):
+        frames, self._tare_frames = self._tare_frames, None
+        self._tare_pa = tare_reference(np.stack([frame[0] for frame in frames]))
+        self._up_tare = None
+        if self._compensator is not None and all(frame[1] is not None for frame in frames):
+            still_accel = np.stack([np.asarray(frame[1], float) for frame in frames])
+            self._up_tare = _unit_vectors(still_accel.mean(axis=0))
+        self._smoother.reset()
+        for pressure_pa, _, up in frames:
+            self._smoother.push(self._hpv(pressure_pa, up))
+
+    def _hpv(self, pressure_pa, up):
+        hpv = pressure_pa - self._tare_pa
+        if self._up_tare is not None and up is not None:
+            hpv = hpv + self._compensator.correction(up, self._up_tare)
+        return hpv
+
+
+def pretreat_recording(pressure_pa, accel_mps2, settings=PretreatmentSettings(),
+                       tare_samples_slice=None, geometry=None):
+    """
+    Return the smoothed HPVs (T, 9) in Pa of a raw recording: the batch twin of the stream.
+
+    ``pressure_pa`` is (T, 9) absolute pressure in Pa; ``accel_mps2`` (T, 3) specific
+    force in m/s^2 or None. ``tare_samples_slice`` selects the still-water rows of the
+    tare (default: the first ``settings.tare_samples`` rows); rows up to its end are NaN,
+    exactly as :class:`StreamPretreatment` returns None for them when its tare starts at
+    the slice's first row.
+    """
+    pressure_pa = np.asarray(pressure_pa, dtype=float)
+    if pressure_pa.ndim != 2 or pressure_pa.shape[1] != 9:
+        raise ValueError(f'pressure_pa must be (T, 9) in Pa, got {pressure_pa.shape}')
+    if tare_samples_slice is None:
+        tare_samples_slice = slice(0, settings.tare_samples)
+    start, stop, step = tare_samples_slice.indices(len(pressure_pa))
+    if step != 1 or stop <= start:
+        raise ValueError(f'tare slice {tare_samples_slice} selects no contiguous rows')
+    hpv = pressure_pa - tare_reference(pressure_pa[start:stop])
+    if settings.hydrostatic_compensation and accel_mps2 is not None:
+        accel_mps2 = np.asarray(accel_mps2, dtype=float)
+        if accel_mps2.shape != (len(pressure_pa), 3):
+            raise ValueError(f'accel_mps2 must be ({len(pressure_pa)}, 3), got '
+                             f'{accel_mps2.shape}')
+        directions = _unit_vectors(accel_mps2)
+        up = np.empty_like(directions)
+        previous = None
+        for t, direction in enumerate(directions):
+            previous = up[t] = _low_pass_step(previous, direction, settings.attitude_gain)
+        up_tare = _unit_vectors(accel_mps2[start:stop].mean(axis=0))
+        compensator = HydrostaticCompensator(geometry, settings.water_density_kgpm3)
+        hpv = hpv + compensator.correction(up, up_tare)
+    out = np.full_like(hpv, np.nan)
+    out[stop:] = smooth_causal(hpv[start:], settings.rate_hz, settings.smoothing)[stop - start:]
+    return out
