@@ -2,19 +2,44 @@
 Features a state's forest sees, computed alike offline and on the robot.
 
 A :class:`FeatureSpec` names a feature set and the state's ranked sensors; it
-serialises into the model bundle's manifest. ``sample`` is the study's feature set: the
-smoothed HPVs (Pa) of the ranked sensors at one sample. :class:`StreamFeatures` (one
-sample at a time) and :func:`features_from_recording` (a whole recording) compute the
-same numbers, with the same warm-up, so training and the live estimator agree.
+serialises into the model bundle's manifest. The feature sets:
+
+- ``sample``, the study's: the smoothed HPVs (Pa) of the ranked sensors at one sample.
+- ``window``: over the last ``window_s`` seconds, per sensor the mean HPV and the
+  oscillation amplitude (Pa), the dominant frequency of the wake signal (Hz), left-right
+  differences of the means (Pa) and the phase lag of each sensor behind the first
+  ranked one at that frequency (rad). Amplitudes, frequency and phases come from one
+  least-squares sinusoid fit of common frequency to all the window's sensors. A single
+  sample cannot tell a tail-beat frequency or amplitude; a window can.
+- ``window+imu``: ``window`` plus roll and pitch from the accelerometer's gravity
+  direction (rad) and the yaw rate (rad/s), window means.
+
+:class:`StreamFeatures` (one sample at a time) and :func:`features_from_recording` (a
+whole recording) run :func:`window_features` on the same windows, so training and the
+live estimator get bit-identical features, with the same warm-up until a window is full.
 """
 
+from collections import deque
 from dataclasses import dataclass
+import functools
+import math
 
 from lateral_line_estimator.layout import SENSORS
 import numpy as np
 
-#: Feature sets a spec may name. Window sets (issue 8) add entries here.
-FEATURE_SETS = ('sample',)
+#: Feature sets a spec may name.
+FEATURE_SETS = ('sample', 'window', 'window+imu')
+#: Window length in s of window feature sets when a spec gives none.
+DEFAULT_WINDOW_S = 2.0
+#: Frequencies tried for the wake's dominant frequency, Hz: tail beats are 0.5 to 1 Hz,
+#: the grid reaches beyond so that the fit is not pinned to its edges.
+FREQUENCY_GRID_HZ = tuple(np.round(np.arange(0.25, 3.0 + 1e-9, 0.02), 6))
+
+
+def _flank_pairs(sensors):
+    """Return (left, right) sensor names of each flank station with both in ``sensors``."""
+    return [(f'PL{k}', f'PR{k}') for k in range(1, 5)
+            if f'PL{k}' in sensors and f'PR{k}' in sensors]
 
 
 @dataclass(frozen=True)
@@ -24,7 +49,7 @@ class FeatureSpec:
 
     ``feature_set`` is one of :data:`FEATURE_SETS`; ``sensors`` the sensors in rank
     order (the first M_r of a ranking); ``window_s`` the window length in s of window
-    feature sets (None for ``sample``).
+    feature sets (None for ``sample``; :data:`DEFAULT_WINDOW_S` if not given).
     """
 
     feature_set: str
@@ -43,8 +68,22 @@ class FeatureSpec:
             raise ValueError(f'unknown sensor(s) {unknown}; known: {list(SENSORS)}')
         if len(set(self.sensors)) != len(self.sensors):
             raise ValueError(f'sensors repeat in {list(self.sensors)}')
-        if self.feature_set == 'sample' and self.window_s is not None:
-            raise ValueError("feature set 'sample' takes no window_s")
+        if self.feature_set == 'sample':
+            if self.window_s is not None:
+                raise ValueError("feature set 'sample' takes no window_s")
+            return
+        if self.window_s is None:
+            object.__setattr__(self, 'window_s', DEFAULT_WINDOW_S)
+        if isinstance(self.window_s, bool) or not isinstance(self.window_s, (int, float)) \
+                or not (self.window_s > 0 and math.isfinite(self.window_s)):
+            raise ValueError(f'window_s must be a positive number of seconds, got '
+                             f'{self.window_s!r}')
+        object.__setattr__(self, 'window_s', float(self.window_s))
+
+    @property
+    def uses_imu(self):
+        """Return True if the features need IMU samples."""
+        return self.feature_set == 'window+imu'
 
     @property
     def sensor_indices(self):
@@ -53,17 +92,32 @@ class FeatureSpec:
 
     @property
     def names(self):
-        """Return the feature names in column order (e.g. ``P0`` for its HPV in Pa)."""
-        return tuple(self.sensors)
+        """Return the feature names in column order (units in the module docstring)."""
+        if self.feature_set == 'sample':
+            return tuple(self.sensors)
+        names = [f'{name}_mean' for name in self.sensors]
+        names += [f'{name}_amp' for name in self.sensors]
+        names.append('freq')
+        names += [f'{left}-{right}_mean' for left, right in _flank_pairs(self.sensors)]
+        names += [f'{name}_phase' for name in self.sensors[1:]]
+        if self.uses_imu:
+            names += ['roll', 'pitch', 'yaw_rate']
+        return tuple(names)
 
     @property
     def n_features(self):
         """Return the number of features."""
         return len(self.names)
 
+    def window_samples(self, rate_hz):
+        """Return the samples in one window at ``rate_hz`` Hz (1 for ``sample``)."""
+        if self.feature_set == 'sample':
+            return 1
+        return max(2, int(round(self.window_s * rate_hz)))
+
     def warmup_samples(self, rate_hz):
         """Return how many samples precede the first complete feature vector."""
-        return 0
+        return self.window_samples(rate_hz) - 1
 
     def to_dict(self):
         """Plain dict for the manifest."""
@@ -81,14 +135,90 @@ class FeatureSpec:
         return spec
 
 
+def _peak_offset(below, peak, above):
+    """Return the vertex offset (-0.5..0.5 steps) of the parabola through three values."""
+    curvature = below - 2.0 * peak + above
+    return 0.5 * (below - above) / curvature if curvature < 0 else 0.0
+
+
+@functools.lru_cache(maxsize=8)
+def _sinusoid_bases(count, rate_hz):
+    """
+    Return centred (cos, sin) bases (F, N, 2) and their pseudo-inverses (F, 2, N).
+
+    One pair per frequency of :data:`FREQUENCY_GRID_HZ`. Centring the bases fits the
+    window's mean along with the sinusoid, which a windowed FFT cannot do properly when
+    the window holds only one or two periods.
+    """
+    time_s = np.arange(count) / rate_hz
+    angle = 2.0 * np.pi * np.asarray(FREQUENCY_GRID_HZ)[:, None] * time_s
+    bases = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    bases -= bases.mean(axis=1, keepdims=True)
+    return bases, np.linalg.pinv(bases)
+
+
+def _wake_sinusoid(centred, rate_hz):
+    """
+    Fit one sinusoid, common frequency, to every column of a mean-free window.
+
+    Returns the frequency in Hz (the grid frequency explaining the most variance,
+    refined by a parabola), and per column the amplitude (Pa) and phase (rad) at the
+    best grid frequency; NaN if the window holds NaN.
+    """
+    columns = centred.shape[1]
+    if not np.isfinite(centred).all():
+        return math.nan, np.full(columns, math.nan), np.full(columns, math.nan)
+    bases, inverses = _sinusoid_bases(len(centred), rate_hz)
+    coefficients = inverses @ centred
+    fitted = bases @ coefficients
+    explained = (fitted * fitted).sum(axis=(1, 2))
+    best = int(np.argmax(explained))
+    step = FREQUENCY_GRID_HZ[1] - FREQUENCY_GRID_HZ[0]
+    offset = _peak_offset(*explained[best - 1:best + 2]) \
+        if 0 < best < len(explained) - 1 else 0.0
+    cosine, sine = coefficients[best]
+    return (FREQUENCY_GRID_HZ[best] + offset * step, np.hypot(cosine, sine),
+            np.arctan2(sine, cosine))
+
+
+def window_features(hpv_window, imu_window, spec, rate_hz):
+    """
+    Return the features (k,) of one full window.
+
+    ``hpv_window`` is (N, m) smoothed HPV in Pa of the spec's sensors, oldest first;
+    ``imu_window`` (N, 6) accelerometer m/s^2 and gyro rad/s, or None (then the IMU
+    features are NaN). ``sample`` specs take N = 1.
+    """
+    if spec.feature_set == 'sample':
+        return hpv_window[-1].copy()
+    mean = hpv_window.mean(axis=0)
+    frequency, amplitude, phase = _wake_sinusoid(hpv_window - mean, rate_hz)
+    # Lag of each sensor behind the first ranked one, wrapped to (-pi, pi].
+    lag = np.angle(np.exp(1j * (phase[1:] - phase[0])))
+    columns = {name: j for j, name in enumerate(spec.sensors)}
+    differences = [mean[columns[left]] - mean[columns[right]]
+                   for left, right in _flank_pairs(spec.sensors)]
+    parts = [mean, amplitude, [frequency], differences, lag]
+    if spec.uses_imu:
+        if imu_window is None:
+            parts.append([math.nan] * 3)
+        else:
+            ax, ay, az = imu_window[:, :3].mean(axis=0)
+            parts.append([math.atan2(ay, az), math.atan2(-ax, math.hypot(ay, az)),
+                          imu_window[:, 5].mean()])
+    return np.concatenate([np.asarray(part, dtype=float) for part in parts])
+
+
 class StreamFeatures:
-    """Feature vectors from smoothed HPVs, one sample at a time."""
+    """Feature vectors from smoothed HPVs (and IMU samples), one sample at a time."""
 
     def __init__(self, spec, rate_hz):
         self.spec = spec
         self.rate_hz = float(rate_hz)
         self._indices = np.array(spec.sensor_indices)
-        self._seen = 0
+        size = spec.window_samples(self.rate_hz)
+        self._hpv = deque(maxlen=size)
+        self._imu = deque(maxlen=size)
 
     @property
     def warmup_samples(self):
@@ -97,20 +227,25 @@ class StreamFeatures:
 
     def reset(self):
         """Forget the history (after a gap or a new tare)."""
-        self._seen = 0
+        self._hpv.clear()
+        self._imu.clear()
 
     def push(self, hpv_smoothed, imu=None):
         """
         Add one sample and return its features (k,) or None while warming up.
 
         ``hpv_smoothed`` is (9,) smoothed HPV in Pa (NaN for a missing sensor, which
-        makes its features NaN); ``imu`` (6,) accelerometer m/s^2 and gyro rad/s, or
-        None; the ``sample`` set ignores it.
+        makes the features involving it NaN); ``imu`` (6,) accelerometer m/s^2 and gyro
+        rad/s, or None (``window+imu`` features are then NaN while it is missing).
         """
-        self._seen += 1
-        if self._seen <= self.warmup_samples:
+        self._hpv.append(np.asarray(hpv_smoothed, dtype=float)[self._indices])
+        self._imu.append(None if imu is None else np.asarray(imu, dtype=float))
+        if len(self._hpv) < self._hpv.maxlen:
             return None
-        return np.asarray(hpv_smoothed, dtype=float)[self._indices]
+        imu_window = None
+        if self.spec.uses_imu and all(row is not None for row in self._imu):
+            imu_window = np.array(self._imu)
+        return window_features(np.array(self._hpv), imu_window, self.spec, self.rate_hz)
 
 
 def features_from_recording(hpv, imu, spec, rate_hz):
@@ -123,6 +258,19 @@ def features_from_recording(hpv, imu, spec, rate_hz):
     hpv = np.asarray(hpv, dtype=float)
     if hpv.ndim != 2 or hpv.shape[1] != len(SENSORS):
         raise ValueError(f'hpv must be (T, {len(SENSORS)}) in Pa, got {hpv.shape}')
-    features = hpv[:, list(spec.sensor_indices)].copy()
-    features[:spec.warmup_samples(rate_hz)] = np.nan
+    # C order, as the stream's windows are: reductions sum in memory order, and equal
+    # sums in another order are not bit-identical.
+    selected = np.ascontiguousarray(hpv[:, list(spec.sensor_indices)])
+    if spec.feature_set == 'sample':
+        return selected
+    if imu is not None:
+        imu = np.asarray(imu, dtype=float)
+        if imu.shape != (len(hpv), 6):
+            raise ValueError(f'imu must be ({len(hpv)}, 6), got {imu.shape}')
+    size = spec.window_samples(rate_hz)
+    features = np.full((len(hpv), spec.n_features), np.nan)
+    for end in range(size, len(hpv) + 1):
+        imu_window = None if imu is None or not spec.uses_imu else imu[end - size:end]
+        features[end - 1] = window_features(selected[end - size:end], imu_window, spec,
+                                            rate_hz)
     return features

@@ -1,7 +1,9 @@
 """The robot's pretreatment: tare, hydrostatic compensation, smoothing; stream == batch."""
 
-from lateral_line_estimator.pretreatment import (pretreat_recording, PretreatmentSettings,
-                                                 SmoothingSettings, StreamPretreatment)
+from lateral_line_estimator.geometry import DEFAULT_GEOMETRY
+from lateral_line_estimator.pretreatment import (HydrostaticCompensator, pretreat_recording,
+                                                 PretreatmentSettings, SmoothingSettings,
+                                                 STANDARD_GRAVITY_MPS2, StreamPretreatment)
 import numpy as np
 import pytest
 
@@ -85,3 +87,42 @@ def test_batch_rejects_bad_shapes():
         pretreat_recording(np.zeros((10, 8)), None)
     with pytest.raises(ValueError, match='tare slice'):
         pretreat_recording(np.zeros((10, 9)), None, PretreatmentSettings(), slice(20, 30))
+
+
+def rolled_recording(roll_rad, count=300, roll_from=150, seed=5):
+    """Still water, level for ``roll_from`` samples, then rolled: hydrostatics only."""
+    rng = np.random.default_rng(seed)
+    roll = np.where(np.arange(count) < roll_from, 0.0, roll_rad)
+    # Up (opposite to gravity) in body axes for a roll about x: (0, sin, cos).
+    up = np.column_stack([np.zeros(count), np.sin(roll), np.cos(roll)])
+    heights = up @ DEFAULT_GEOMETRY.sensor_positions().T
+    pressure = ATMOSPHERE_PA + 1500.0 - 998.0 * STANDARD_GRAVITY_MPS2 * heights
+    pressure += rng.normal(0.0, 1.0, pressure.shape)
+    accel = STANDARD_GRAVITY_MPS2 * up + rng.normal(0.0, 0.03, up.shape)
+    return pressure, accel
+
+
+def test_hydrostatic_compensation_removes_a_posture_change():
+    pressure, accel = rolled_recording(np.deg2rad(10.0))
+    settings = PretreatmentSettings(tare_samples=100, attitude_tau_s=0.2)
+    compensated = pretreat_recording(pressure, accel, settings)
+    uncompensated = PretreatmentSettings(tare_samples=100, hydrostatic_compensation=False)
+    raw = pretreat_recording(pressure, accel, uncompensated)
+    settled = slice(200, None)
+    # Without compensation PL3, 7 cm off the axis, shifts by about 120 Pa.
+    assert np.abs(raw[settled, 3]).mean() > 100.0
+    assert np.abs(compensated[settled]).mean() < 1.0
+    assert np.abs(compensated[settled]).max() < 8.0
+    correction = HydrostaticCompensator(DEFAULT_GEOMETRY).correction(
+        np.array([0.0, np.sin(0.1), np.cos(0.1)]), np.array([0.0, 0.0, 1.0]))
+    assert correction[0] == pytest.approx(0.0, abs=1e-9)
+    assert correction[1] > 0 > correction[5]
+
+
+def test_stream_equals_batch_with_compensation():
+    pressure, accel = rolled_recording(np.deg2rad(-20.0), count=260, roll_from=120)
+    pressure[200:203, 2] = np.nan
+    settings = PretreatmentSettings(tare_samples=80)
+    streamed, _ = stream(settings, pressure, accel)
+    np.testing.assert_array_equal(streamed, pretreat_recording(pressure, accel, settings))
+    assert np.isnan(streamed[200:203, 2]).all() and np.isfinite(streamed[220:]).all()
