@@ -1,0 +1,580 @@
+"""
+Random-forest regressors as packed numpy arrays, evaluated level by level.
+
+scikit-learn's ``predict`` spends tens of milliseconds of per-call overhead on one
+sample of a 500-tree forest. Here every node of every tree lives in a few flat arrays
+and all trees (of one forest, or of all states' forests in a :class:`ForestSet`) advance
+one level per numpy step, so one sample costs a few dozen vectorised operations.
+
+The packed format (what :meth:`PackedForest.to_arrays` writes and
+:meth:`PackedForest.from_arrays` validates) is per node, indices global in the forest:
+
+- ``feature`` int32: the input column an internal node splits on; 0 at leaves, so a
+  gather never leaves the input vector.
+- ``threshold`` float64: an internal node sends ``x`` left when ``x <= threshold``
+  (ignored at leaves; written as 0).
+- ``left``, ``right`` int32: the children, both greater than the node itself (so
+  there are no cycles); a leaf points to itself in both, so extra levels are no-ops.
+- ``value`` float64: the node's prediction in the target's SI unit (used at leaves).
+- ``roots`` int32: each tree's root. Trees are stored one after the other: tree ``t``
+  owns the nodes ``roots[t]`` up to ``roots[t + 1]`` (or the end), root first.
+- 0-d integers ``format_version``, ``n_features``, ``n_trees``, ``n_nodes``,
+  ``max_depth`` (edges on the longest root-to-leaf path; a lone root has depth 0).
+
+Exactness: scikit-learn casts inputs to float32 and compares them with float64
+thresholds. For a float32 ``x`` and a float64 ``t``, ``x <= t`` holds exactly when
+``x <= t32``, with ``t32`` the largest float32 not above ``t``; the evaluator compares
+in float32 against those rounded-down thresholds, so it takes the same branch as
+scikit-learn at every node, including inputs lying exactly on a threshold.
+
+Non-finite inputs (NaN, inf, or finite values beyond the float32 range) mean a missing
+or broken sensor: the forest fed by them returns NaN for that sample rather than a
+number scikit-learn would have routed through its trees arbitrarily.
+"""
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Mapping
+
+import numpy as np
+
+#: Version of the packed array format written by :meth:`PackedForest.to_arrays`.
+FORMAT_VERSION = 1
+
+#: Names of the node arrays of the packed format and their dtypes.
+NODE_ARRAYS = {
+    'feature': np.dtype(np.int32),
+    'threshold': np.dtype(np.float64),
+    'left': np.dtype(np.int32),
+    'right': np.dtype(np.int32),
+    'value': np.dtype(np.float64),
+}
+
+#: Names of the 0-d integer entries of the packed format.
+COUNTS = ('format_version', 'n_features', 'n_trees', 'n_nodes', 'max_depth')
+
+#: Upper bound on (samples x trees) evaluated in one batch chunk, to bound memory
+#: (each entry costs a few dozen bytes of temporaries per level).
+_CHUNK_ENTRIES = 1 << 18
+
+#: Every this many levels the evaluator counts the (sample, tree) pairs that sit at a
+#: leaf and drops them once they are half of the pairs still moving, so deep trees do
+#: not drag shallow ones through their extra levels.
+_CHECK_EVERY = 3
+
+
+#: Layout of the evaluator's node record, in int32 words.
+_FIRST_CHILD, _FEATURE, _THRESHOLD, _RECORD_WORDS = 0, 1, 2, 4
+
+
+def _fail(message):
+    raise ValueError(f'packed forest: {message}')
+
+
+def _first_bad(mask):
+    """Return the index of the first True in ``mask``."""
+    return int(np.flatnonzero(mask)[0])
+
+
+def _tree_depth(left, right, roots):
+    """
+    Return the longest root-to-leaf path (in edges) over all trees.
+
+    Assumes a validated forest: children greater than their parents, leaves pointing
+    to themselves, every non-root node with exactly one parent.
+    """
+    depth = 0
+    frontier = roots
+    while True:
+        frontier = frontier[left[frontier] != frontier]
+        if frontier.size == 0:
+            return depth
+        frontier = np.concatenate([left[frontier], right[frontier]])
+        depth += 1
+
+
+@dataclass(frozen=True, eq=False)
+class PackedForest:
+    """
+    A fitted single-output regression forest as flat, read-only node arrays.
+
+    See the module docstring for the format. Construction validates everything and
+    raises ``ValueError`` on any inconsistency, so a corrupted model fails at load.
+    Predictions are the mean of the trees' leaf values, in the target's SI unit.
+    """
+
+    feature: np.ndarray
+    threshold: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    value: np.ndarray
+    roots: np.ndarray
+    n_features: int
+    max_depth: int = field(init=False)
+
+    def __post_init__(self):
+        arrays = {name: getattr(self, name) for name in (*NODE_ARRAYS, 'roots')}
+        for name, array in arrays.items():
+            expected = np.dtype(np.int32) if name == 'roots' else NODE_ARRAYS[name]
+            if not isinstance(array, np.ndarray) or array.dtype != expected:
+                got = getattr(array, 'dtype', type(array).__name__)
+                _fail(f'{name} must be a {expected} array, got {got}')
+            if array.ndim != 1:
+                _fail(f'{name} must be 1-D, got shape {array.shape}')
+            # A private read-only copy: nobody can change a validated forest.
+            frozen = array.copy()
+            frozen.flags.writeable = False
+            object.__setattr__(self, name, frozen)
+        if isinstance(self.n_features, bool) or not isinstance(self.n_features,
+                                                               (int, np.integer)):
+            _fail(f'n_features must be an integer, got {self.n_features!r}')
+        object.__setattr__(self, 'n_features', int(self.n_features))
+        object.__setattr__(self, 'max_depth', self._validate())
+
+    def _validate(self):
+        """Check the node arrays; return the forest's depth."""
+        n_nodes = len(self.feature)
+        for name in ('threshold', 'left', 'right', 'value'):
+            if len(getattr(self, name)) != n_nodes:
+                _fail(f'{name} has {len(getattr(self, name))} entries, feature has {n_nodes}')
+        if n_nodes == 0 or len(self.roots) == 0:
+            _fail('a forest needs at least one tree and one node')
+        if self.n_features < 1:
+            _fail(f'n_features must be at least 1, got {self.n_features}')
+        roots = self.roots
+        if roots[0] != 0:
+            _fail(f'the first tree must start at node 0, roots[0] is {roots[0]}')
+        if np.any(np.diff(roots) <= 0) or roots[-1] >= n_nodes:
+            _fail(f'roots must increase strictly and stay below n_nodes={n_nodes}')
+        node = np.arange(n_nodes)
+        tree_end = np.append(roots[1:], n_nodes)[np.searchsorted(roots, node, side='right') - 1]
+        left, right = self.left, self.right
+        is_leaf = (left == node) & (right == node)
+        internal = ~is_leaf
+        half = internal & ((left == node) | (right == node))
+        if half.any():
+            _fail(f'node {_first_bad(half)} points to itself through one child only')
+        for name, child in (('left', left), ('right', right)):
+            outside = internal & ((child < 0) | (child >= n_nodes))
+            if outside.any():
+                i = _first_bad(outside)
+                _fail(f'{name} child {child[i]} of node {i} out of range [0, {n_nodes})')
+            backward = internal & (child <= node)
+            if backward.any():
+                i = _first_bad(backward)
+                _fail(f'{name} child {child[i]} of node {i} is not greater than its parent')
+            foreign = internal & (child >= tree_end)
+            if foreign.any():
+                i = _first_bad(foreign)
+                _fail(f'{name} child {child[i]} of node {i} lies outside its tree')
+        parents = np.bincount(np.concatenate([left[internal], right[internal]]),
+                              minlength=n_nodes)
+        expected = np.ones(n_nodes, dtype=parents.dtype)
+        expected[roots] = 0
+        wrong = parents != expected
+        if wrong.any():
+            i = _first_bad(wrong)
+            _fail(f'node {i} has {parents[i]} parents, a {"root" if expected[i] == 0 else "node"}'
+                  f' has {expected[i]}')
+        feature = self.feature
+        bad = internal & ((feature < 0) | (feature >= self.n_features))
+        if bad.any():
+            i = _first_bad(bad)
+            _fail(f'feature {feature[i]} of node {i} out of range [0, {self.n_features})')
+        bad = is_leaf & (feature != 0)
+        if bad.any():
+            _fail(f'leaf {_first_bad(bad)} must have feature 0, has {feature[_first_bad(bad)]}')
+        bad = internal & ~np.isfinite(self.threshold)
+        if bad.any():
+            _fail(f'internal node {_first_bad(bad)} has a non-finite threshold')
+        bad = is_leaf & ~np.isfinite(self.value)
+        if bad.any():
+            _fail(f'leaf {_first_bad(bad)} has a non-finite value')
+        return _tree_depth(left, right, roots)
+
+    def __repr__(self):
+        return (f'PackedForest(n_trees={self.n_trees}, n_nodes={self.n_nodes}, '
+                f'n_features={self.n_features}, max_depth={self.max_depth})')
+
+    @property
+    def n_trees(self):
+        """Return the number of trees."""
+        return len(self.roots)
+
+    @property
+    def n_nodes(self):
+        """Return the number of nodes over all trees."""
+        return len(self.feature)
+
+    @property
+    def nbytes(self):
+        """Return the size of the packed node arrays in bytes."""
+        return sum(getattr(self, name).nbytes for name in (*NODE_ARRAYS, 'roots'))
+
+    # -- conversions ---------------------------------------------------------------
+
+    @classmethod
+    def from_sklearn(cls, model):
+        """
+        Pack a fitted regressor.
+
+        ``model`` is a fitted ``RandomForestRegressor`` or ``ExtraTreesRegressor`` with
+        one output, a fitted ``DecisionTreeRegressor``, or a sequence of fitted trees
+        (predicted as their mean).
+        """
+        from sklearn.ensemble import ExtraTreesRegressor, RandomForestRegressor
+        from sklearn.tree import DecisionTreeRegressor
+        from sklearn.utils.validation import check_is_fitted
+
+        if isinstance(model, (RandomForestRegressor, ExtraTreesRegressor)):
+            check_is_fitted(model)
+            trees = list(model.estimators_)
+        elif isinstance(model, DecisionTreeRegressor):
+            trees = [model]
+        elif isinstance(model, (list, tuple)) and model:
+            trees = list(model)
+        else:
+            raise ValueError('expected a fitted RandomForestRegressor, ExtraTreesRegressor, '
+                             f'DecisionTreeRegressor or a list of trees, got {model!r}')
+        for tree in trees:
+            if not isinstance(tree, DecisionTreeRegressor):
+                raise ValueError(f'not a DecisionTreeRegressor: {tree!r}')
+            check_is_fitted(tree)
+            if tree.n_outputs_ != 1:
+                raise ValueError(f'only single-output forests pack, got {tree.n_outputs_}')
+        n_features = {tree.n_features_in_ for tree in trees}
+        if len(n_features) != 1:
+            raise ValueError(f'trees disagree on the number of features: {n_features}')
+        parts = {name: [] for name in (*NODE_ARRAYS, 'roots')}
+        start = 0
+        for tree in trees:
+            nodes = tree.tree_
+            local = np.arange(nodes.node_count)
+            is_leaf = nodes.children_left < 0
+            parts['left'].append(np.where(is_leaf, local, nodes.children_left) + start)
+            parts['right'].append(np.where(is_leaf, local, nodes.children_right) + start)
+            parts['feature'].append(np.where(is_leaf, 0, nodes.feature))
+            parts['threshold'].append(np.where(is_leaf, 0.0, nodes.threshold))
+            parts['value'].append(nodes.value[:, 0, 0])
+            parts['roots'].append([start])
+            start += nodes.node_count
+        packed = {name: np.concatenate(chunks).astype(np.int32 if name == 'roots'
+                                                      else NODE_ARRAYS[name])
+                  for name, chunks in parts.items()}
+        return cls(**packed, n_features=n_features.pop())
+
+    def to_sklearn(self):
+        """
+        Return an equivalent fitted ``RandomForestRegressor`` built from the arrays.
+
+        Each tree's internal state is set in memory from the packed nodes (impurities
+        and sample counts, which prediction does not use, are zero). For benchmarks
+        and parity checks.
+        """
+        from sklearn.ensemble import RandomForestRegressor
+        from sklearn.tree import DecisionTreeRegressor
+        from sklearn.tree._tree import NODE_DTYPE, Tree
+
+        forest = RandomForestRegressor(n_estimators=self.n_trees)
+        forest.estimator_ = DecisionTreeRegressor()
+        forest.estimators_ = []
+        ends = np.append(self.roots[1:], self.n_nodes)
+        for start, end in zip(self.roots, ends):
+            span = slice(start, end)
+            local = np.arange(end - start)
+            is_leaf = self.left[span] == local + start
+            nodes = np.zeros(end - start, dtype=NODE_DTYPE)
+            nodes['left_child'] = np.where(is_leaf, -1, self.left[span] - start)
+            nodes['right_child'] = np.where(is_leaf, -1, self.right[span] - start)
+            nodes['feature'] = np.where(is_leaf, -2, self.feature[span])
+            nodes['threshold'] = np.where(is_leaf, -2.0, self.threshold[span])
+            tree_state = Tree(self.n_features, np.ones(1, dtype=np.intp), 1)
+            tree_state.__setstate__({
+                'max_depth': _tree_depth(self.left[span] - start, self.right[span] - start,
+                                         np.zeros(1, dtype=np.int64)),
+                'node_count': end - start,
+                'nodes': nodes,
+                'values': self.value[span].reshape(-1, 1, 1).copy(),
+            })
+            tree = DecisionTreeRegressor()
+            tree.tree_ = tree_state
+            tree.n_features_in_ = self.n_features
+            tree.n_outputs_ = 1
+            tree.max_features_ = self.n_features
+            forest.estimators_.append(tree)
+        forest.n_features_in_ = self.n_features
+        forest.n_outputs_ = 1
+        return forest
+
+    def to_arrays(self, prefix=''):
+        """
+        Return the packed format as plain numeric arrays, keys ``prefix + name``.
+
+        Suitable for ``np.savez_compressed`` and ``np.load(path, allow_pickle=False)``;
+        a prefix lets one file hold several forests.
+        """
+        arrays = {name: getattr(self, name) for name in (*NODE_ARRAYS, 'roots')}
+        counts = {'format_version': FORMAT_VERSION, 'n_features': self.n_features,
+                  'n_trees': self.n_trees, 'n_nodes': self.n_nodes, 'max_depth': self.max_depth}
+        arrays.update({name: np.array(count, dtype=np.int64) for name, count in counts.items()})
+        return {prefix + name: array for name, array in arrays.items()}
+
+    @classmethod
+    def from_arrays(cls, arrays, prefix=''):
+        """
+        Rebuild a forest from :meth:`to_arrays` output (or a loaded ``.npz``).
+
+        Keys not starting with ``prefix`` are ignored. Raises ``ValueError`` naming
+        the first problem: a missing key, a wrong dtype or shape, an unsupported format
+        version, counts that disagree with the arrays, or any invalid node.
+        """
+        def entry(name):
+            key = prefix + name
+            if key not in arrays:
+                _fail(f'missing array {key!r}')
+            return np.asarray(arrays[key])
+
+        counts = {}
+        for name in COUNTS:
+            count = entry(name)
+            if count.shape != () or count.dtype.kind not in 'iu':
+                _fail(f'{prefix + name} must be a 0-d integer, got {count.dtype} {count.shape}')
+            counts[name] = int(count)
+        if counts['format_version'] != FORMAT_VERSION:
+            _fail(f'format version {counts["format_version"]} is not {FORMAT_VERSION}')
+        forest = cls(**{name: entry(name) for name in (*NODE_ARRAYS, 'roots')},
+                     n_features=counts['n_features'])
+        for name in ('n_trees', 'n_nodes', 'max_depth'):
+            if counts[name] != getattr(forest, name):
+                _fail(f'{prefix + name} says {counts[name]}, the arrays say '
+                      f'{getattr(forest, name)}')
+        return forest
+
+    # -- prediction ----------------------------------------------------------------
+
+    @cached_property
+    def _evaluator(self):
+        return _LevelEvaluator([self])
+
+    def _rows(self, X):
+        """Return X as a 2-D array with one sample a row, checking its width."""
+        X = np.asarray(X)
+        if X.ndim == 1:
+            X = X[np.newaxis]
+        if X.ndim != 2 or X.shape[1] != self.n_features:
+            raise ValueError(f'expected (n, {self.n_features}) or ({self.n_features},) '
+                             f'inputs, got shape {np.shape(X)}')
+        return X
+
+    def tree_predictions(self, X):
+        """Return each tree's prediction, (n, n_trees); NaN rows for non-finite inputs."""
+        return self._evaluator.tree_values(self._rows(X))
+
+    def predict(self, X):
+        """Return the forest's prediction (mean over trees), (n,); X is (n, k) or (k,)."""
+        return self.predict_with_std(X)[0]
+
+    def predict_with_std(self, X):
+        """Return (mean, std), each (n,): std is the population spread over the trees."""
+        mean, std = self._evaluator.group_mean_std(self.tree_predictions(X))
+        return mean[:, 0], std[:, 0]
+
+
+class _LevelEvaluator:
+    """
+    Several packed forests laid out as one, for joint level-by-level evaluation.
+
+    The inputs of all forests are concatenated (forest ``g`` reads columns
+    ``input_starts[g]`` onward) and so are their trees (forest ``g`` owns trees
+    ``tree_starts[g]`` onward). Nodes are renumbered breadth first over all trees at
+    once, so the two children of a node are adjacent (``first_child`` and
+    ``first_child + 1``) and the top levels of every tree share cache lines; one
+    level is then ``node = first_child[node] + (x[feature[node]] > threshold[node])``.
+
+    The three per-node fields sit in one 16-byte record (int32 first child, int32
+    feature, float32 threshold, padding), because one gather of raw 16-byte items is
+    cheaper than three gathers of 4-byte ones; measured in docs/forest.md.
+    """
+
+    def __init__(self, forests):
+        self.n_forests = len(forests)
+        self.input_starts = np.cumsum([0] + [f.n_features for f in forests])[:-1]
+        self.tree_starts = np.cumsum([0] + [f.n_trees for f in forests])[:-1]
+        self.n_inputs = sum(f.n_features for f in forests)
+        self.n_trees = sum(f.n_trees for f in forests)
+        self.tree_counts = np.array([f.n_trees for f in forests])
+        self.tree_forest = np.repeat(np.arange(self.n_forests), self.tree_counts)
+        self.depth = max(f.max_depth for f in forests)
+        node_starts = np.cumsum([0] + [f.n_nodes for f in forests])[:-1]
+        left = np.concatenate([f.left + s for f, s in zip(forests, node_starts)])
+        right = np.concatenate([f.right + s for f, s in zip(forests, node_starts)])
+        feature = np.concatenate([f.feature + s for f, s in zip(forests, self.input_starts)])
+        threshold = np.concatenate([f.threshold for f in forests])
+        roots = np.concatenate([f.roots + s for f, s in zip(forests, node_starts)])
+        value = np.concatenate([f.value for f in forests])
+
+        # Breadth-first renumbering: order[k] is the old index of new node k.
+        order, frontier = [roots], roots
+        while frontier.size:
+            frontier = frontier[left[frontier] != frontier]
+            frontier = np.stack([left[frontier], right[frontier]], axis=1).ravel()
+            order.append(frontier)
+        order = np.concatenate(order)
+        renumber = np.empty(len(order), dtype=np.int64)
+        renumber[order] = np.arange(len(order))
+        is_leaf = left[order] == order
+        words = np.zeros((len(order), _RECORD_WORDS), dtype=np.int32)
+        words[:, _FIRST_CHILD] = np.where(is_leaf, np.arange(len(order)), renumber[left[order]])
+        words[:, _FEATURE] = feature[order]
+        # A leaf's +inf threshold makes the comparison False for every finite input,
+        # so the node stays put at first_child, which is itself.
+        words[:, _THRESHOLD] = np.where(is_leaf, np.float32(np.inf),
+                                        _float32_at_most(threshold[order])).view(np.int32)
+        self.records = words.view(f'V{words.itemsize * _RECORD_WORDS}').ravel()
+        self.value = value[order]
+        self.roots = np.arange(len(roots), dtype=np.int32)
+
+    def tree_values(self, inputs):
+        """
+        Return every tree's prediction for each row of ``inputs``, (n, n_trees).
+
+        ``inputs`` is (n, n_inputs); it is cast to float32 as scikit-learn does. Trees
+        of a forest with any non-finite input in a row give NaN in that row.
+        """
+        with np.errstate(over='ignore'):
+            inputs = np.asarray(inputs, dtype=np.float32)
+        finite = np.isfinite(inputs)
+        all_finite = finite.all()
+        if not all_finite:
+            inputs = np.where(finite, inputs, np.float32(0.0))
+        rows = len(inputs)
+        values = np.empty((rows, self.n_trees))
+        chunk = max(1, _CHUNK_ENTRIES // self.n_trees)
+        for start in range(0, rows, chunk):
+            block = inputs[start:start + chunk]
+            leaves = self._leaves(block.ravel(), len(block))
+            values[start:start + chunk] = self.value[leaves].reshape(len(block), -1)
+        if not all_finite:
+            forest_ok = np.logical_and.reduceat(finite, self.input_starts, axis=1)
+            values[~forest_ok[:, self.tree_forest]] = np.nan
+        return values
+
+    def _leaves(self, inputs, rows):
+        """Return the leaf reached by every (row, tree) pair, row-major, as node indices."""
+        node = np.tile(self.roots, rows)
+        # Offset of each pair's row in the flat inputs; a lone row needs none.
+        row_base = (np.repeat(np.arange(rows, dtype=np.int32) * self.n_inputs, self.n_trees)
+                    if rows > 1 else None)
+        leaves, active = None, None
+        for level in range(1, self.depth + 1):
+            words = np.take(self.records, node).view(np.int32)
+            column = words[_FEATURE::_RECORD_WORDS]
+            if row_base is not None:
+                column = column + row_base
+            threshold = words[_THRESHOLD::_RECORD_WORDS].view(np.float32)
+            step = words[_FIRST_CHILD::_RECORD_WORDS] + (np.take(inputs, column) > threshold)
+            if level % _CHECK_EVERY == 0 and level < self.depth:
+                settled = step == node
+                n_settled = np.count_nonzero(settled)
+                # Compacting costs a few operations; it pays once it halves the work.
+                if 2 * n_settled >= len(step):
+                    if active is None:
+                        leaves, active = np.empty_like(step), np.arange(len(step))
+                    leaves[active[settled]] = step[settled]
+                    moving = ~settled
+                    active, step = active[moving], step[moving]
+                    if row_base is not None:
+                        row_base = row_base[moving]
+                    if step.size == 0:
+                        return leaves
+            node = step
+        if active is None:
+            return node
+        leaves[active] = node
+        return leaves
+
+    def group_mean_std(self, values):
+        """
+        Return per-forest (mean, std) of tree predictions, each (n, n_forests).
+
+        ``values`` is (n, n_trees) from :meth:`tree_values`; std is the population
+        standard deviation over the forest's trees.
+        """
+        mean = np.add.reduceat(values, self.tree_starts, axis=1) / self.tree_counts
+        deviation = values - mean[:, self.tree_forest]
+        variance = np.add.reduceat(deviation * deviation, self.tree_starts, axis=1)
+        return mean, np.sqrt(variance / self.tree_counts)
+
+
+def _float32_at_most(threshold):
+    """Return the largest float32 not above each float64 ``threshold``."""
+    with np.errstate(over='ignore'):
+        rounded = threshold.astype(np.float32)
+    above = rounded.astype(np.float64) > threshold
+    rounded[above] = np.nextafter(rounded[above], np.float32(-np.inf))
+    return rounded
+
+
+class ForestSet:
+    """
+    Several named forests (one per state) evaluated together in one level loop.
+
+    Everything is laid out at construction; a call fills one input vector, runs the
+    level loop over all trees of all forests and reduces per forest. This is what
+    the estimator runs at every frame.
+    """
+
+    def __init__(self, forests: Mapping[str, PackedForest]):
+        if not forests:
+            raise ValueError('a ForestSet needs at least one forest')
+        for name, forest in forests.items():
+            if not isinstance(forest, PackedForest):
+                raise ValueError(f'forest {name!r} is not a PackedForest: {forest!r}')
+        self.names = tuple(forests)
+        self.forests = dict(forests)
+        self._evaluator = _LevelEvaluator([forests[name] for name in self.names])
+        self._slices = {
+            name: slice(start, start + forests[name].n_features)
+            for name, start in zip(self.names, self._evaluator.input_starts)}
+        self._inputs = np.empty((1, self._evaluator.n_inputs), dtype=np.float32)
+
+    def _check_names(self, features):
+        if features.keys() != self._slices.keys():
+            raise ValueError(f'features must be given for exactly {list(self.names)}, '
+                             f'got {list(features)}')
+
+    def predict_one(self, features: Mapping[str, np.ndarray]):
+        """
+        Predict one sample for every forest.
+
+        ``features[name]`` is that forest's 1-D input vector (its sensors' HPVs in Pa,
+        in the order it was trained on). Return ``{name: (mean, std)}`` as floats in
+        the state's SI unit; NaN for a forest given a non-finite input.
+        """
+        self._check_names(features)
+        inputs = self._inputs
+        with np.errstate(over='ignore'):
+            for name, columns in self._slices.items():
+                vector = np.asarray(features[name])
+                if vector.shape != (columns.stop - columns.start,):
+                    raise ValueError(f'{name}: expected {columns.stop - columns.start} '
+                                     f'features, got shape {vector.shape}')
+                inputs[0, columns] = vector
+        mean, std = self._evaluator.group_mean_std(self._evaluator.tree_values(inputs))
+        return {name: (float(mean[0, g]), float(std[0, g])) for g, name in enumerate(self.names)}
+
+    def predict(self, features: Mapping[str, np.ndarray]):
+        """
+        Predict a batch: ``features[name]`` is (n, k_name); all forests share n.
+
+        Return ``{name: (mean (n,), std (n,))}``.
+        """
+        self._check_names(features)
+        blocks = [self.forests[name]._rows(features[name]) for name in self.names]
+        if len({len(block) for block in blocks}) != 1:
+            raise ValueError('every forest needs the same number of samples, got '
+                             f'{[len(block) for block in blocks]}')
+        with np.errstate(over='ignore'):
+            inputs = np.concatenate([block.astype(np.float32) for block in blocks], axis=1)
+        mean, std = self._evaluator.group_mean_std(self._evaluator.tree_values(inputs))
+        return {name: (mean[:, g], std[:, g]) for g, name in enumerate(self.names)}
