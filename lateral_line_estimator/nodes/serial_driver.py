@@ -1,0 +1,206 @@
+"""
+The ``serial_driver`` node: the STM32 board's frames as ROS topics.
+
+A thin wrapper around :class:`~lateral_line_estimator.serial_link.SerialLink`: it
+declares the parameters, creates the publishers and publishes from the link's reader
+thread (never blocking the executor), and a timer publishes ``diagnostics``. Topics
+(relative, so a namespace per robot works): ``pressure/p0`` .. ``pressure/pr4``
+(FluidPressure, Pa; only the frame's valid sensors), ``pressure/array``
+(Float64MultiArray; only frames with all nine valid), ``imu/data_raw`` (Imu) and
+``diagnostics`` (DiagnosticArray). docs/driver.md describes it all.
+"""
+
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
+from lateral_line_estimator.nodes.diagnostics import diagnostic_array
+from lateral_line_estimator.nodes.driver_messages import (fluid_pressure_messages, imu_message,
+                                                          pressure_array_message,
+                                                          sensor_frame_ids)
+from lateral_line_estimator.readings import DEFAULT_PRESSURE_VARIANCE_PA2
+from lateral_line_estimator.serial_link import LinkSettings, PORT_OPEN, SerialLink
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+import rclpy.time
+from sensor_msgs.msg import FluidPressure, Imu
+from std_msgs.msg import Float64MultiArray
+
+#: (name, default, description) of every parameter; units are in the names.
+PARAMETERS = (
+    ('port', '/dev/ttyACM0', 'serial device of the STM32 board (a symlink is fine)'),
+    ('baud_rate', 921600, 'serial speed in bit/s (ignored by USB CDC and pseudo-terminals)'),
+    ('frame_format', 'binary', "frame format of the board: 'binary' or 'csv' "
+                               '(docs/protocol.md)'),
+    ('frame_id_prefix', 'lateral_line/',
+     'pressure frame ids are this prefix + p0, pl1, ..., pr4'),
+    ('imu_frame_id', 'lateral_line/imu', 'frame id of imu/data_raw'),
+    ('timestamp_mode', 'smoothed',
+     "'smoothed': receive time de-jittered with the MCU clock; 'receive': raw receive time"),
+    ('max_clock_drift_ppm', 100.0,
+     'MCU clock drift (ppm) the smoothed stamps follow; above it stamps restart'),
+    ('reconnect_period_s', 1.0, 'retry period (s) while the port is missing'),
+    ('pressure_variance_pa2', [DEFAULT_PRESSURE_VARIANCE_PA2] * len(SENSORS),
+     'per-sensor pressure variance (Pa^2) in P0, PL1..PL4, PR1..PR4 order; 1.44 is the '
+     'MS5803-01BA white noise at OSR 4096 (1.2 Pa RMS)'),
+    ('stuck_frames', 25,
+     'identical consecutive readings after which a sensor is stuck and withheld'),
+    ('diagnostics_period_s', 1.0, 'diagnostics publish period (s)'),
+)
+
+
+class SerialDriverNode(Node):
+    """Publish the board's frames; see the module docstring for topics and parameters."""
+
+    def __init__(self, **kwargs):
+        super().__init__('serial_driver', **kwargs)
+        value = {name: self.declare_parameter(
+                     name, default, ParameterDescriptor(description=description)).value
+                 for name, default, description in PARAMETERS}
+        settings = LinkSettings(
+            port=value['port'], baud_rate=value['baud_rate'],
+            frame_format=value['frame_format'], reconnect_period_s=value['reconnect_period_s'],
+            timestamp_mode=value['timestamp_mode'],
+            max_clock_drift_ppm=value['max_clock_drift_ppm'],
+            pressure_variance_pa2=tuple(value['pressure_variance_pa2']),
+            stuck_frames=value['stuck_frames'])
+        self._frame_ids = sensor_frame_ids(value['frame_id_prefix'])
+        self._imu_frame_id = value['imu_frame_id']
+        self._pressure_publishers = [
+            self.create_publisher(FluidPressure, f'pressure/{leaf}', qos_profile_sensor_data)
+            for leaf in SENSOR_TOPICS]
+        self._array_publisher = self.create_publisher(Float64MultiArray, 'pressure/array',
+                                                      qos_profile_sensor_data)
+        self._imu_publisher = self.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self._previous = None
+        self.link = SerialLink(settings, self._publish, clock_ns=self._now_ns, log=self._log)
+        self.create_timer(value['diagnostics_period_s'], self._publish_diagnostics)
+        self.link.start()
+
+    def _now_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    def _log(self, level, text):
+        # One call site per severity: rclpy refuses a severity change at one call site.
+        logger = self.get_logger()
+        if level == 'info':
+            logger.info(text)
+        elif level == 'warn':
+            logger.warning(text)
+        else:
+            logger.error(text)
+
+    def _publish(self, readings, stamp_ns):
+        """Publish one frame: called from the link's reader thread."""
+        if not self.context.ok():
+            return
+        stamp = rclpy.time.Time(nanoseconds=stamp_ns).to_msg()
+        for index, message in fluid_pressure_messages(readings, stamp, self._frame_ids):
+            self._pressure_publishers[index].publish(message)
+        array = pressure_array_message(readings)
+        if array is not None:
+            self._array_publisher.publish(array)
+        imu = imu_message(readings, stamp, self._imu_frame_id)
+        if imu is not None:
+            self._imu_publisher.publish(imu)
+
+    def _publish_diagnostics(self):
+        status = self.link.status()
+        now = time.monotonic()
+        statuses = driver_statuses(self.get_name(), status, self._previous, now)
+        self._previous = (now, status)
+        self._diagnostics_publisher.publish(
+            diagnostic_array(self.get_clock().now().to_msg(), statuses))
+
+    def destroy_node(self):
+        """Stop the reader thread before the publishers go away."""
+        self.link.stop()
+        super().destroy_node()
+
+
+WITHHELD_REASONS = ('board_flagged', 'out_of_range', 'stuck')
+
+
+def _withheld_total(status):
+    return sum(sum(status[f'withheld_{reason}'].values()) for reason in WITHHELD_REASONS)
+
+
+def driver_statuses(node_name, status, previous, now):
+    """
+    Return the diagnostic status dicts of a link status snapshot taken at ``now``.
+
+    ``previous`` is ``(monotonic time s, snapshot)`` of the last report or None; the
+    frame rate (Hz) and the error increments are measured since then.
+    """
+    if previous is None:
+        rate_hz, new_errors, new_withheld = 0.0, 0, 0
+    else:
+        then, before = previous
+        rate_hz = (status['frames'] - before['frames']) / max(now - then, 1e-9)
+        new_errors = sum(status[key] - before[key] for key in
+                         ('crc_errors', 'length_errors', 'version_errors', 'dropped_frames'))
+        new_withheld = _withheld_total(status) - _withheld_total(before)
+    if status['port_state'] != PORT_OPEN:
+        level, message = 'ERROR', f"port {status['port_state']}: {status['port_error']}"
+    elif previous is not None and rate_hz == 0:
+        level, message = 'ERROR', 'port open, no frames'
+    elif new_errors:
+        level, message = 'WARN', f'{new_errors} corrupted or dropped frames since last report'
+    else:
+        level, message = 'OK', 'receiving'
+    link_values = {'port': status['port'], 'port_state': status['port_state'],
+                   'frame_rate_hz': rate_hz}
+    link_values.update((key, status[key]) for key in (
+        'frames', 'crc_errors', 'length_errors', 'version_errors', 'resyncs',
+        'discarded_bytes', 'sequence_gaps', 'dropped_frames', 'sequence_resets',
+        'reconnects', 'port_errors', 'stamp_restarts', 'callback_errors'))
+    age = status['last_frame_age_s']
+    link_values['last_frame_age_s'] = 'never' if age is None else age
+
+    sensor_values = {'stuck_now': ' '.join(status['stuck_now']) or 'none',
+                     'imu_invalid_frames': status['imu_invalid_frames']}
+    for reason in WITHHELD_REASONS:
+        sensor_values[f'withheld_{reason}'] = ' '.join(
+            f'{name}:{count}' for name, count in status[f'withheld_{reason}'].items()
+            if count) or 'none'
+    if status['stuck_now']:
+        sensor_level, sensor_message = 'WARN', f"stuck: {' '.join(status['stuck_now'])}"
+    elif new_withheld:
+        sensor_level = 'WARN'
+        sensor_message = f'{new_withheld} readings withheld since last report'
+    else:
+        sensor_level, sensor_message = 'OK', 'all readings valid'
+    return [
+        {'name': f'{node_name}: serial link', 'level': level, 'message': message,
+         'hardware_id': status['port'], 'values': link_values},
+        {'name': f'{node_name}: pressure sensors', 'level': sensor_level,
+         'message': sensor_message, 'hardware_id': status['port'], 'values': sensor_values},
+    ]
+
+
+def main(args=None):
+    """Run the serial driver until SIGINT or SIGTERM; a bad parameter exits with code 1."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SerialDriverNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        print(f'serial_driver: {error}', file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
