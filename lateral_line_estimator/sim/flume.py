@@ -32,6 +32,7 @@ class Recording:
     (atmosphere + the sensor's own hydrostatic depth + flow + offset + drift + noise,
     quantised); ``hpv_pa`` (n, 9) the hydrodynamic pressure variation from still water at
     the same posture (flow + turbulence + white noise; unsmoothed, unquantised);
+    ``flow_pa`` (n, 9) the noise-free flow pressure alone (the physics, 0 in still water);
     ``temperature_c`` (n, 9); ``accel_mps2`` (n, 3) specific force and ``gyro_radps``
     (n, 3) in body axes; ``state`` (n, 7) truth in ``layout.STATES`` order; ``flow_on`` (n,).
     """
@@ -39,6 +40,7 @@ class Recording:
     time_s: np.ndarray
     pressure_pa: np.ndarray
     hpv_pa: np.ndarray
+    flow_pa: np.ndarray
     temperature_c: np.ndarray
     accel_mps2: np.ndarray
     gyro_radps: np.ndarray
@@ -150,10 +152,11 @@ class FlumeSimulator:
         drift = self._noise.drift(count)
         turbulence = self._noise.turbulence(count)
         if flow_on:
-            flow = self._flow_pressure(times, points, pose) + turbulence
+            flow = self._flow_pressure(times, points, pose)
+            hpv = flow + turbulence + white
         else:
             flow = np.zeros((count, len(SENSORS)))
-        hpv = flow + white
+            hpv = white
 
         hydrostatic = config.water_density_kgpm3 * config.gravity_mps2 * (
             config.water_depth_m - config.fin_height_above_bed_m - heights)
@@ -164,7 +167,7 @@ class FlumeSimulator:
         accel, gyro = self._imu.read(count, specific_force(pose.rotation, config.gravity_mps2),
                                      np.zeros(3))
         return Recording(
-            time_s=times, pressure_pa=pressure, hpv_pa=hpv,
+            time_s=times, pressure_pa=pressure, hpv_pa=hpv, flow_pa=flow,
             temperature_c=self._noise.temperature(count), accel_mps2=accel, gyro_radps=gyro,
             state=np.tile(state.as_array(), (count, 1)),
             flow_on=np.full(count, bool(flow_on)))
