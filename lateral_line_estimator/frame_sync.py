@@ -10,16 +10,17 @@ monotonic receive clock for the timeout.
 Policy (why: one lost datagram must not blank a sensor for a whole smoothing window, but
 a sensor the driver withholds must reach the estimator as missing, not as a frozen value):
 
-- A frame is emitted as soon as every *expected* source has arrived (IMU plus each
-  sensor that is not currently withheld), or once each missing source has been
+- A frame is emitted as soon as every *expected* source (IMU or sensor that is not
+  currently withheld) has arrived, or once each missing source has been
   superseded (a newer stamp arrived on that topic, so with per-topic in-order delivery
   the old message is lost), or ``timeout_s`` after its first message arrived.
 - A missing pressure is filled with the sensor's last value for up to ``hold_frames``
   consecutive frames (a short gap: the smoothing window stays finite). From the next
   frame on the sensor is *withheld*: it reads NaN, so the estimator flags the states that
   use it, and frames no longer wait for it. Its first message clears that.
-- A missing IMU reading is held the same way; a frame with no IMU to hold, or with no
-  pressure at all, is dropped (there is nothing honest to fill it with).
+- A missing IMU reading is held the same way, then reads NaN (the driver withholds an
+  invalid IMU); the estimator flags what needs it. A frame with no pressure at all is
+  dropped: there is nothing honest to fill it with.
 - Messages older than the last emitted frame are late: counted and ignored.
 """
 
@@ -39,7 +40,8 @@ class SensorFrame:
 
     ``stamp_ns`` is the driver's stamp in ns; ``pressure_pa`` (9,) absolute pressures in
     Pa in ``layout.SENSORS`` order, NaN for a missing sensor; ``accel_mps2`` (3,) specific
-    force in m/s^2 and ``gyro_radps`` (3,) angular rate in rad/s, body axes.
+    force in m/s^2 and ``gyro_radps`` (3,) angular rate in rad/s, body axes, NaN when the
+    IMU is missing.
     """
 
     stamp_ns: int
@@ -169,8 +171,7 @@ class FrameSynchronizer:
         if now_s - frame.first_arrival_s >= self.timeout_s:
             return True
         for source in self._missing_run:
-            expected = source == IMU or not self._withheld(source)
-            if expected and not frame.has(source):
+            if not self._withheld(source) and not frame.has(source):
                 if self._newest_ns.get(source, stamp_ns) <= stamp_ns:
                     return False
         return True
@@ -179,14 +180,16 @@ class FrameSynchronizer:
         """Fill or drop what is missing, update the hold state, return the frame or None."""
         self._last_emitted_ns = stamp_ns
         present = ~np.isnan(frame.pressure_pa)
-        imu_missing = frame.accel_mps2 is None
-        if not present.any() or (imu_missing and (
-                self._last_imu is None or self._missing_run[IMU] >= self.hold_frames)):
+        if not present.any():
             self.counts.dropped += 1
             return None
+        imu_missing = frame.accel_mps2 is None
         if imu_missing:
+            if self._missing_run[IMU] < self.hold_frames and self._last_imu is not None:
+                frame.accel_mps2, frame.gyro_radps = self._last_imu
+            else:
+                frame.accel_mps2, frame.gyro_radps = np.full(3, np.nan), np.full(3, np.nan)
             self._missing_run[IMU] += 1
-            frame.accel_mps2, frame.gyro_radps = self._last_imu
         else:
             self._missing_run[IMU] = 0
             self._last_imu = (frame.accel_mps2, frame.gyro_radps)

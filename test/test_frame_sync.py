@@ -102,17 +102,27 @@ def test_a_withheld_sensor_reads_nan_after_the_hold_and_frames_stop_waiting_for_
     assert sync.withheld_sensors == ()
 
 
-def test_lost_imu_is_held_then_frames_without_imu_are_dropped():
+def test_lost_imu_is_held_then_reads_nan_and_frames_without_pressure_are_dropped():
     sync = FrameSynchronizer(timeout_s=0.1, hold_frames=2)
-    assert feed(sync, 0, 0.0, imu=False) == [] and sync.poll(0.5) == []
-    assert sync.counts.dropped == 1  # no IMU reading to hold yet
+    frames = feed(sync, 0, 0.0, imu=False) + sync.poll(0.5)
+    assert np.isnan(frames[0].accel_mps2).all()  # no IMU reading to hold yet
     feed(sync, 1, 1.0)
     emitted = []
     for step in range(2, 6):
         emitted += feed(sync, step, 2.0 * step, imu=False) + sync.poll(2.0 * step + 0.5)
-    assert len(emitted) == 2
-    np.testing.assert_array_equal(emitted[0].accel_mps2, ACCEL)
-    assert sync.counts.dropped == 3 and sync.counts.complete == 1
+    assert len(emitted) == 4
+    for frame in emitted[:2]:
+        np.testing.assert_array_equal(frame.accel_mps2, ACCEL)
+        np.testing.assert_array_equal(frame.gyro_radps, GYRO)
+    for frame in emitted[2:]:
+        assert np.isnan(frame.accel_mps2).all() and np.isnan(frame.gyro_radps).all()
+        np.testing.assert_array_equal(frame.pressure_pa, pressures_of(5 if frame is emitted[3]
+                                                                      else 4))
+    assert sync.counts.partial == 5 and sync.counts.complete == 1
+    # Withheld IMU: frames no longer wait for it.
+    assert len(feed(sync, 6, 19.0, imu=False)) == 1
+    sync.add_imu(8 * PERIOD_NS, ACCEL, GYRO, 20.0)
+    assert sync.poll(21.0) == [] and sync.counts.dropped == 1
 
 
 def test_late_messages_are_counted_and_ignored():

@@ -1,0 +1,255 @@
+"""
+The online estimator: one synchronised frame in, the current relative-state estimates out.
+
+ROS-free, so the node, bag replay, offline evaluation and the bench share one code path.
+Per frame: the bundle's pretreatment (tare, hydrostatic compensation from the IMU
+attitude, causal Gaussian smoothing) -> each state's features from its bundle
+:class:`~lateral_line_estimator.features.FeatureSpec` through ``StreamFeatures`` ->
+all states' forests in one :meth:`ForestSet.predict_one` pass -> optional aggregation of
+the last K per-sample predictions (median or mean) -> :class:`Estimate` per state with
+its flags. Units are SI throughout: Pa in, each state's unit out (m, rad, Hz).
+"""
+
+from collections import deque
+import dataclasses
+from dataclasses import dataclass
+import enum
+import math
+import statistics
+
+from lateral_line_estimator.features import StreamFeatures
+from lateral_line_estimator.forest import ForestSet
+from lateral_line_estimator.frame_sync import SensorFrame
+from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.pretreatment import StreamPretreatment
+import numpy as np
+
+#: Aggregations of the per-sample predictions over the last K samples.
+AGGREGATIONS = ('none', 'median', 'mean')
+
+__all__ = ['AGGREGATIONS', 'Estimate', 'EstimateFlag', 'EstimateSet', 'OnlineEstimator',
+           'SensorFrame']
+
+
+class EstimateFlag(enum.Flag):
+    """Why an estimate is not valid; ``NONE`` means valid."""
+
+    NONE = 0
+    #: No tare exists yet: HPVs relative to still water cannot be formed.
+    NOT_TARED = enum.auto()
+    #: A tare is being taken (the water must be still); no estimate meanwhile.
+    TARING = enum.auto()
+    #: The state's features are not complete yet (feature window filling).
+    WARMING_UP = enum.auto()
+    #: A sensor the state's model uses reads NaN (missing, stuck or withheld), or the
+    #: IMU is missing while the state's features or the hydrostatic compensation need it.
+    SENSOR_MISSING = enum.auto()
+    #: A feature lies outside the training range (beyond the margin): the forest would
+    #: extrapolate flat, so the value is kept for diagnostics but not trusted.
+    OUT_OF_RANGE = enum.auto()
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """
+    One state's estimate in its SI unit (m, rad or Hz) with its standard deviation.
+
+    ``value`` and ``std`` are NaN when no prediction could be made; with
+    ``OUT_OF_RANGE`` they hold the forest's answer, which is not valid all the same.
+    """
+
+    value: float
+    std: float
+    flags: EstimateFlag = EstimateFlag.NONE
+
+    @property
+    def valid(self):
+        """Return True when the estimate may be used (no flag raised)."""
+        return self.flags == EstimateFlag.NONE
+
+
+@dataclass(frozen=True)
+class EstimateSet:
+    """The estimates of one frame: ``stamp_ns`` of the frame, ``estimates`` {state: Estimate}."""
+
+    stamp_ns: int
+    estimates: dict
+
+    @property
+    def stamp_s(self):
+        """Return the stamp in seconds."""
+        return self.stamp_ns * 1e-9
+
+    def flagged(self):
+        """Return {state: flags} of the states whose estimate is not valid."""
+        return {state: estimate.flags for state, estimate in self.estimates.items()
+                if not estimate.valid}
+
+
+class _Aggregator:
+    """
+    Median or mean of the last K per-sample predictions of one state.
+
+    The std is that of the mixture of the K per-sample tree ensembles: the mean tree
+    variance plus the variance of the per-sample means (the wake-phase ripple).
+    """
+
+    def __init__(self, method, samples):
+        self._method = method
+        self._means = deque(maxlen=samples)
+        self._variances = deque(maxlen=samples)
+
+    def clear(self):
+        self._means.clear()
+        self._variances.clear()
+
+    def push(self, mean, std):
+        if self._method == 'none':
+            return mean, std
+        self._means.append(mean)
+        self._variances.append(std * std)
+        count = len(self._means)
+        centre = sum(self._means) / count
+        spread = sum((m - centre) ** 2 for m in self._means) / count
+        value = statistics.median(self._means) if self._method == 'median' else centre
+        return value, math.sqrt(sum(self._variances) / count + spread)
+
+
+class OnlineEstimator:
+    """
+    Estimate every state of a model bundle from one frame at a time.
+
+    ``bundle`` is a loaded :class:`~lateral_line_estimator.bundle.ModelBundle`;
+    ``states`` the states to estimate (default: all the bundle has); ``aggregation`` one
+    of :data:`AGGREGATIONS` over the last ``aggregation_samples`` predictions.
+    ``tare_samples`` and ``hydrostatic_compensation`` override the bundle's pretreatment
+    (the tare length and the attitude correction do not change what the features mean);
+    ``smoothing`` (a ``SmoothingSettings``) must equal the bundle's, because the forests
+    were trained on that smoothing. ``range_margin`` widens each feature's training
+    range by that fraction of its span before ``OUT_OF_RANGE`` is raised. ``predictor``
+    replaces the forests' evaluator: a callable {state: features (k,)} -> {state: (mean,
+    std)}, given every state each frame (NaN features where a state has none; their
+    output is ignored), as :meth:`ForestSet.predict_one` is; the bench passes
+    scikit-learn's. With ``tare_at_start`` a tare starts with the first frame;
+    otherwise estimates stay ``NOT_TARED`` until :meth:`request_tare`.
+    """
+
+    def __init__(self, bundle, states=None, aggregation='median', aggregation_samples=25,
+                 tare_samples=None, hydrostatic_compensation=None, smoothing=None,
+                 range_margin=0.5, predictor=None, geometry=None, tare_at_start=True):
+        states = tuple(bundle.models) if states is None or len(states) == 0 else tuple(states)
+        missing = [state for state in states if state not in bundle.models]
+        if missing:
+            raise ValueError(f'no model for state(s) {missing} in bundle {bundle.path}; it has '
+                             f'{list(bundle.models)}')
+        if aggregation not in AGGREGATIONS:
+            raise ValueError(f'aggregation must be one of {list(AGGREGATIONS)}, '
+                             f'got {aggregation!r}')
+        if aggregation_samples < 1:
+            raise ValueError(f'aggregation_samples must be >= 1, got {aggregation_samples}')
+        if not range_margin >= 0:
+            raise ValueError(f'range_margin must be >= 0, got {range_margin}')
+        settings = bundle.pretreatment
+        if smoothing is not None and smoothing != settings.smoothing:
+            raise ValueError(f"smoothing {smoothing} conflicts with the bundle's "
+                             f'{settings.smoothing}: the forests were trained on that one')
+        overrides = {'tare_samples': tare_samples,
+                     'hydrostatic_compensation': hydrostatic_compensation}
+        settings = dataclasses.replace(
+            settings, **{key: value for key, value in overrides.items() if value is not None})
+        self.bundle = bundle
+        self.settings = settings
+        self.states = tuple(state for state in STATES if state in states)
+        self.aggregation = aggregation
+        self.aggregation_samples = int(aggregation_samples)
+        self._models = {state: bundle.models[state] for state in self.states}
+        self._pretreatment = StreamPretreatment(settings, geometry)
+        self._features = {state: StreamFeatures(model.features, settings.rate_hz)
+                          for state, model in self._models.items()}
+        self._aggregators = {state: _Aggregator(aggregation, self.aggregation_samples)
+                             for state in self.states}
+        self._sensor_indices = {state: np.array(model.features.sensor_indices)
+                                for state, model in self._models.items()}
+        # Without the IMU the attitude correction is off, which every state's HPVs
+        # need when it is on; otherwise only states with IMU features need it.
+        self._imu_optional = {
+            state: not (settings.hydrostatic_compensation or model.features.uses_imu)
+            for state, model in self._models.items()}
+        self._no_features = {state: np.full(model.features.n_features, np.nan)
+                             for state, model in self._models.items()}
+        self._ranges = {}
+        for state, model in self._models.items():
+            margin = range_margin * (model.feature_max - model.feature_min)
+            self._ranges[state] = (model.feature_min - margin, model.feature_max + margin)
+        self.predict = predictor or ForestSet(
+            {state: model.forest for state, model in self._models.items()}).predict_one
+        #: The features (k,) each state was given in the last update (NaN when none).
+        self.last_features = dict(self._no_features)
+        if tare_at_start:
+            self.request_tare()
+
+    @property
+    def tared(self):
+        """Return True once a tare exists and none is being taken."""
+        return self._pretreatment.tared
+
+    @property
+    def taring(self):
+        """Return True while a tare is being taken."""
+        return self._pretreatment.taring
+
+    def request_tare(self):
+        """
+        Take a new tare over the next ``tare_samples`` frames; the water must be still.
+
+        Estimates are flagged ``TARING`` until it is done; feature windows and
+        aggregation restart, since their history refers to the old tare.
+        """
+        self._pretreatment.start_tare()
+        for stream in self._features.values():
+            stream.reset()
+        for aggregator in self._aggregators.values():
+            aggregator.clear()
+
+    def update(self, frame):
+        """Take one :class:`SensorFrame` and return the :class:`EstimateSet` for its stamp."""
+        imu_present = np.isfinite(frame.accel_mps2).all() and np.isfinite(frame.gyro_radps).all()
+        # The tare's last frame completes it and still returns nothing.
+        taring = self.taring
+        hpv = self._pretreatment.push(frame.pressure_pa,
+                                      frame.accel_mps2 if imu_present else None)
+        if hpv is None:
+            self.last_features = self._no_features
+            flag = EstimateFlag.TARING if taring else EstimateFlag.NOT_TARED
+            return EstimateSet(frame.stamp_ns, dict.fromkeys(
+                self.states, Estimate(math.nan, math.nan, flag)))
+        imu = np.concatenate((frame.accel_mps2, frame.gyro_radps))
+        flags = {}
+        features = {}
+        for state in self.states:
+            vector = self._features[state].push(hpv, imu)
+            if vector is None:
+                flags[state] = EstimateFlag.WARMING_UP
+                vector = self._no_features[state]
+            elif (np.isnan(frame.pressure_pa[self._sensor_indices[state]]).any()
+                  or not (imu_present or self._imu_optional[state])
+                  or not np.isfinite(vector).all()):
+                flags[state] = EstimateFlag.SENSOR_MISSING
+                self._aggregators[state].clear()
+            else:
+                low, high = self._ranges[state]
+                inside = (vector >= low).all() and (vector <= high).all()
+                flags[state] = EstimateFlag.NONE if inside else EstimateFlag.OUT_OF_RANGE
+            features[state] = vector
+        self.last_features = features
+        # One pass over every state's trees; non-finite features give NaN, unused.
+        predictions = self.predict(features)
+        estimates = {}
+        for state in self.states:
+            if flags[state] in (EstimateFlag.NONE, EstimateFlag.OUT_OF_RANGE):
+                mean, std = predictions[state]
+                value, spread = self._aggregators[state].push(float(mean), float(std))
+                estimates[state] = Estimate(value, spread, flags[state])
+            else:
+                estimates[state] = Estimate(math.nan, math.nan, flags[state])
+        return EstimateSet(frame.stamp_ns, estimates)

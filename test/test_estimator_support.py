@@ -1,0 +1,89 @@
+"""
+Shared material of the estimator tests: a small simulated bundle and raw recordings.
+
+The bundle is trained the robot's way: each simulated recording starts in still water
+(the tare), runs through the package's pretreatment and features, and the training
+module fits small forests on them. Built once per test session (a few seconds).
+"""
+
+import types
+
+from lateral_line_estimator.bundle import write_bundle
+from lateral_line_estimator.features import features_from_recording, FeatureSpec
+from lateral_line_estimator.frame_sync import SensorFrame
+from lateral_line_estimator.layout import NOMINAL, STATE_SPECS
+from lateral_line_estimator.pretreatment import pretreat_recording, PretreatmentSettings
+from lateral_line_estimator.sim import FlumeSimulator
+from lateral_line_estimator.training import ForestLimits, train_state_model
+import numpy as np
+
+RATE_HZ = 50.0
+TARE_SAMPLES = 50
+FLOW_SAMPLES = 250
+SETTINGS = PretreatmentSettings(rate_hz=RATE_HZ, tare_samples=TARE_SAMPLES)
+#: The small bundle's states and feature specs: yaw from the study's sample set, the
+#: tail-beat frequency from a window set (a single sample cannot tell a frequency). They
+#: share sensors but not all: PL2 feeds only alpha.
+SPECS = {
+    'f': FeatureSpec('window', ('P0', 'PL1', 'PR1'), window_s=2.0),
+    'alpha': FeatureSpec('sample', ('P0', 'PL1', 'PR1', 'PL2', 'PR2')),
+}
+LIMITS = ForestLimits(n_estimators=12, max_leaf_nodes=128)
+
+_cache = {}
+
+
+def simulate(state, flow_samples, seed, tare_samples=TARE_SAMPLES):
+    """Return still water (the tare) then ``state`` with the flow on, as one Recording."""
+    simulator = FlumeSimulator(rate_hz=RATE_HZ, seed=seed)
+    still = simulator.advance(tare_samples, state, flow_on=False)
+    flowing = simulator.advance(flow_samples, state)
+    return type(still).concatenate([still, flowing])
+
+
+def frames_of(recording, start_ns=1_000_000_000):
+    """Return the recording's rows as estimator frames with 50 Hz stamps."""
+    period_ns = int(round(1e9 / RATE_HZ))
+    return [SensorFrame(start_ns + i * period_ns, recording.pressure_pa[i],
+                        recording.accel_mps2[i], recording.gyro_radps[i])
+            for i in range(len(recording))]
+
+
+def _study_dataset(state, seeds=(1, 2, 3)):
+    """Return a study-style dataset of ``state`` (grid values, three recordings each)."""
+    values, recording, sample, hpv, imu = [], [], [], [], []
+    for value in STATE_SPECS[state].grid:
+        for seed in seeds:
+            raw = simulate(NOMINAL.replace(**{state: value}), FLOW_SAMPLES, seed=seed)
+            treated = pretreat_recording(raw.pressure_pa, raw.accel_mps2, SETTINGS)
+            rows = slice(TARE_SAMPLES, None)
+            hpv.append(treated[rows])
+            imu.append(raw.imu[rows])
+            values.append(np.full(FLOW_SAMPLES, value))
+            recording.append(np.full(FLOW_SAMPLES, seed))
+            sample.append(np.arange(FLOW_SAMPLES))
+    # The attributes of datasets.Dataset that training reads.
+    return types.SimpleNamespace(
+        states=np.array([state]), values=np.concatenate(values),
+        recording=np.concatenate(recording), sample=np.concatenate(sample),
+        hpv=np.concatenate(hpv), imu=np.concatenate(imu),
+        metadata={'rate_hz': RATE_HZ, 'smoothing': SETTINGS.smoothing.to_dict(),
+                  'tare_samples': TARE_SAMPLES, 'simulated': True})
+
+
+def small_bundle_dir(tmp_path_factory):
+    """Return the directory of the small bundle (built on first use in the session)."""
+    if 'bundle' not in _cache:
+        path = tmp_path_factory.mktemp('small_bundle')
+        models = {state: train_state_model(_study_dataset(state), state, spec, LIMITS,
+                                           cv_splits=0, dataset_name=f'{state} (test)')
+                  for state, spec in SPECS.items()}
+        write_bundle(path, models, SETTINGS, {'directory': 'test', 'simulated': True})
+        _cache['bundle'] = path
+    return _cache['bundle']
+
+
+def window_hpv_features(recording, spec):
+    """Return the offline features (T, k) of a raw recording: batch pretreatment + features."""
+    hpv = pretreat_recording(recording.pressure_pa, recording.accel_mps2, SETTINGS)
+    return features_from_recording(hpv, recording.imu, spec, RATE_HZ)
