@@ -78,6 +78,7 @@ setup(
     entry_points={
         'console_scripts': [
             'lateral-line = lateral_line_estimator.cli:main',
+            'estimator = lateral_line_estimator.nodes.estimator_node:main',
         ],
     },
 )
