@@ -1,0 +1,147 @@
+"""
+End to end: virtual_stm32 on a pseudo-terminal -> serial_driver -> a subscriber.
+
+The board runs as a subprocess in real time at 50 Hz; the driver runs in-process (and
+once as its own process, the way ``ros2 run`` starts it); a collector node on the same
+private namespace checks what arrives against what the board sent.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+from lateral_line_estimator.protocol import make_parser
+import numpy as np
+from test_serial_driver import connected, graph, RosGraph, wait_for  # noqa: F401
+
+BOARD = [sys.executable, '-m', 'lateral_line_estimator.virtual_board', '--lead-in-s', '0.5']
+
+
+def start_board(tmp_path, *options):
+    """Start the board; return (process, pty path, stats path, sent-log path)."""
+    stats, sent = tmp_path / 'stats.json', tmp_path / 'sent.bin'
+    process = subprocess.Popen([*BOARD, '--stats', str(stats), '--sent-log', str(sent),
+                                *options], stdout=subprocess.PIPE, text=True)
+    return process, process.stdout.readline().strip(), stats, sent
+
+
+def finish(process, stats):
+    assert process.wait(timeout=20) == 0
+    return json.loads(stats.read_text())
+
+
+def sent_frames(sent_log):
+    return {frame.seq: frame for frame in make_parser().feed(sent_log.read_bytes())}
+
+
+def received_seqs(collector, sent):
+    """Return the sequence numbers of the frames the collector got, by their values."""
+    seq_of = {(*frame.pressure_pa, *frame.accel_mps2, *frame.gyro_radps): seq
+              for seq, frame in sent.items()}
+    assert len(seq_of) == len(sent)
+    return [seq_of[(*array.data, imu.linear_acceleration.x, imu.linear_acceleration.y,
+                    imu.linear_acceleration.z, imu.angular_velocity.x, imu.angular_velocity.y,
+                    imu.angular_velocity.z)]
+            for array, imu in zip(collector.arrays, collector.imu, strict=True)]
+
+
+def settle(driver, collector):
+    """Wait for the board's exit to reach the driver and all messages the collector."""
+    assert wait_for(lambda: driver.link.status()['port_state'] == 'waiting for port')
+    frames = driver.link.status()['frames']
+    assert wait_for(lambda: len(collector.arrays) == frames and len(collector.imu) == frames)
+    assert wait_for(lambda: collector.link_values().get('frames') == str(frames))
+    return collector.link_values()
+
+
+def test_every_frame_arrives_with_the_values_sent(graph, tmp_path):  # noqa: F811
+    process, path, stats_path, sent_log = start_board(tmp_path, '--duration', '4',
+                                                      '--state', 'A=0.4')
+    collector = graph.collector()
+    driver = graph.driver(port=path, diagnostics_period_s=0.25)
+    assert wait_for(lambda: connected(driver, collector))
+    stats = finish(process, stats_path)
+    sent = sent_frames(sent_log)
+    first, last = stats['first_sent_seq'], stats['last_sent_seq']
+    assert last == 199 and first < 100
+    values = settle(driver, collector)
+    seqs = received_seqs(collector, sent)
+    # Every frame the board sent to a listener arrives, except perhaps the first (written
+    # while the driver was opening the port) and the last (flushed when the board closed
+    # its end on exit).
+    assert seqs == list(range(seqs[0], seqs[-1] + 1))
+    assert seqs[0] - first <= 1 and last - seqs[-1] <= 1
+    expected = np.array([sent[seq].pressure_pa for seq in seqs], float)
+    for index, leaf in enumerate(('p0', 'pl1', 'pl2', 'pl3', 'pl4', 'pr1', 'pr2', 'pr3',
+                                  'pr4')):
+        received = [message.fluid_pressure for message in collector.pressure[leaf]]
+        np.testing.assert_array_equal(received, expected[:, index])
+    # Smoothed stamps tick at the board's 20 ms, whatever the serial jitter, once the
+    # smoother has seen the latency floor (it steps down when it finds a lower one).
+    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                       for m in collector.pressure['p0']])
+    tick_error_s = np.abs(np.diff(stamps) - 0.02)
+    assert np.median(tick_error_s) < 1e-4 and tick_error_s[50:].max() < 2e-3
+    assert values['crc_errors'] == '0' and values['dropped_frames'] == '0'
+    # The board has exited: its pseudo-terminal is gone, which the driver reports.
+    assert values['port_state'] == 'waiting for port'
+
+
+def test_injected_faults_show_in_the_diagnostics_counters(graph, tmp_path):  # noqa: F811
+    process, path, stats_path, sent_log = start_board(
+        tmp_path, '--duration', '5', '--seed', '11', '--drop-frame-rate', '0.05',
+        '--corrupt-byte-rate', '0.0005', '--garbage-burst-rate', '4',
+        '--garbage-burst-bytes', '48')
+    collector = graph.collector()
+    driver = graph.driver(port=path, diagnostics_period_s=0.25)
+    assert wait_for(lambda: connected(driver, collector))
+    stats = finish(process, stats_path)
+    values = settle(driver, collector)
+    seqs = received_seqs(collector, sent_frames(sent_log))
+    lost = set(stats['dropped_seqs'] + stats['corrupted_seqs'])
+    # Exactly the frames that were neither dropped nor corrupted arrive.
+    assert seqs == [seq for seq in range(seqs[0], seqs[-1] + 1) if seq not in lost]
+    missed_at_ends = [seq for seq in (*range(stats['first_sent_seq'], seqs[0]),
+                                      *range(seqs[-1] + 1, stats['last_sent_seq'] + 1))
+                      if seq not in lost]
+    assert len(missed_at_ends) <= 2
+    interior = {seq for seq in lost if seqs[0] < seq < seqs[-1]}
+    assert len(interior) > 5
+    assert values['dropped_frames'] == str(len(interior))
+    assert int(values['sequence_gaps']) <= len(interior)
+    rejected = sum(int(values[key]) for key in ('crc_errors', 'length_errors',
+                                                'version_errors'))
+    corrupted = sum(seqs[0] < seq < seqs[-1] for seq in stats['corrupted_seqs'])
+    # A corrupted frame is rejected by its CRC (or version, length), unless the flip hit
+    # its sync word: then it is skipped as garbage.
+    assert int(values['crc_errors']) > 0 and rejected >= corrupted / 2
+    assert int(values['resyncs']) >= 1 and int(values['discarded_bytes']) > 0
+
+
+def test_driver_process_resumes_after_an_unplug_and_stops_cleanly(tmp_path):
+    link = tmp_path / 'board'
+    process, _, stats_path, _ = start_board(
+        tmp_path, '--duration', '6', '--link', str(link), '--unplug-at-s', '2',
+        '--unplug-for-s', '1')
+    ros = RosGraph()
+    try:
+        collector = ros.collector()
+        env = dict(os.environ)
+        driver = subprocess.Popen(
+            [sys.executable, '-m', 'lateral_line_estimator.nodes.serial_driver', '--ros-args',
+             '-r', f'__ns:={ros.namespace}', '-p', f'port:={link}',
+             '-p', 'reconnect_period_s:=0.2', '-p', 'diagnostics_period_s:=0.25'], env=env)
+        assert wait_for(lambda: collector.link_values().get('port_state') == 'open', 15)
+        assert wait_for(lambda: collector.link_values().get('port_state') != 'open', 10)
+        before = len(collector.pressure['p0'])
+        assert before > 0
+        assert wait_for(lambda: collector.link_values().get('reconnects') == '1', 10)
+        assert wait_for(lambda: len(collector.pressure['p0']) > before + 50, 10)
+        stats = finish(process, stats_path)
+        assert stats['unplugs'] == 1
+        driver.send_signal(signal.SIGTERM)
+        assert driver.wait(timeout=10) == 0
+    finally:
+        ros.close()
