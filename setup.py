@@ -79,6 +79,8 @@ setup(
         'console_scripts': [
             'lateral-line = lateral_line_estimator.cli:main',
             'estimator = lateral_line_estimator.nodes.estimator_node:main',
+            'serial_driver = lateral_line_estimator.nodes.serial_driver:main',
+            'virtual_stm32 = lateral_line_estimator.virtual_board:main',
         ],
     },
 )
