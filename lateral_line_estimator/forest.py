@@ -146,8 +146,8 @@ class PackedForest:
             _fail(f'the first tree must start at node 0, roots[0] is {roots[0]}')
         if np.any(np.diff(roots) <= 0) or roots[-1] >= n_nodes:
             _fail(f'roots must increase strictly and stay below n_nodes={n_nodes}')
-        node = np.arange(n_nodes)
-        tree_end = np.append(roots[1:], n_nodes)[np.searchsorted(roots, node, side='right') - 1]
+        node = np.arange(n_nodes, dtype=np.int32)
+        tree_end = np.repeat(np.append(roots[1:], n_nodes), np.diff(roots, append=n_nodes))
         left, right = self.left, self.right
         is_leaf = (left == node) & (right == node)
         internal = ~is_leaf
@@ -536,7 +536,6 @@ class ForestSet:
         self._slices = {
             name: slice(start, start + forests[name].n_features)
             for name, start in zip(self.names, self._evaluator.input_starts)}
-        self._inputs = np.empty((1, self._evaluator.n_inputs), dtype=np.float32)
 
     def _check_names(self, features):
         if features.keys() != self._slices.keys():
@@ -552,7 +551,7 @@ class ForestSet:
         the state's SI unit; NaN for a forest given a non-finite input.
         """
         self._check_names(features)
-        inputs = self._inputs
+        inputs = np.empty((1, self._evaluator.n_inputs), dtype=np.float32)
         with np.errstate(over='ignore'):
             for name, columns in self._slices.items():
                 vector = np.asarray(features[name])
