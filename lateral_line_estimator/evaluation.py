@@ -69,9 +69,10 @@ def check_same_pretreatment(bundle_settings, dataset_metadata, where):
     A forest applied to HPVs smoothed differently, or sampled at another rate, sees
     other features than it was trained on, and its figures would mean nothing.
     """
-    rate_hz = float(dataset_metadata['rate_hz'])
-    smoothing = dataset_metadata['smoothing']
-    if rate_hz != bundle_settings.rate_hz or smoothing != bundle_settings.smoothing.to_dict():
-        raise ValueError(f'{where}: the data were pretreated at {rate_hz} Hz with smoothing '
-                         f'{smoothing}, the bundle expects {bundle_settings.rate_hz} Hz with '
+    from lateral_line_estimator.training import pretreatment_of
+    formed = pretreatment_of(dataset_metadata)
+    if (formed.rate_hz, formed.smoothing) != (bundle_settings.rate_hz, bundle_settings.smoothing):
+        raise ValueError(f'{where}: the data were pretreated at {formed.rate_hz} Hz with '
+                         f'smoothing {formed.smoothing.to_dict()}, the bundle expects '
+                         f'{bundle_settings.rate_hz} Hz with '
                          f'{bundle_settings.smoothing.to_dict()}')

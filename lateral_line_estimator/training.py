@@ -1,0 +1,181 @@
+"""
+Training of the per-state random forests, and the bundle the robot loads.
+
+Each state's forest is trained on its experiment's smoothed HPVs through the same
+feature code the estimator runs (:mod:`lateral_line_estimator.features`), on the state's
+ranked M_r sensors. Metrics are recorded both the study's way (in-sample) and ours
+(grouped cross-validation: whole recordings held out), in the state's SI unit.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from lateral_line_estimator.evaluation import regression_metrics
+from lateral_line_estimator.features import features_from_recording
+from lateral_line_estimator.forest import PackedForest
+from lateral_line_estimator.layout import STATE_SPECS, STATES
+from lateral_line_estimator.pretreatment import PretreatmentSettings, SmoothingSettings
+import numpy as np
+from sklearn.ensemble import RandomForestRegressor
+from sklearn.model_selection import cross_val_predict, GroupKFold
+
+
+@dataclass(frozen=True)
+class ForestLimits:
+    """
+    Size limits of one random forest (sklearn's names; None = unlimited).
+
+    The study grew 500 full trees; those are about 1 GB for the largest experiment,
+    so the shipped bundle uses the limits chosen by the size study.
+    """
+
+    n_estimators: int = 100
+    max_leaf_nodes: int = None
+    max_depth: int = None
+    min_samples_leaf: int = 1
+
+    def to_dict(self):
+        """Plain dict for the manifest."""
+        return {'n_estimators': self.n_estimators, 'max_leaf_nodes': self.max_leaf_nodes,
+                'max_depth': self.max_depth, 'min_samples_leaf': self.min_samples_leaf}
+
+
+def make_forest(n_features, limits=ForestLimits(), random_state=0, n_jobs=1):
+    """
+    Return an unfitted forest with the study's settings and the given size limits.
+
+    Each split chooses among max(1, floor(M/3)) random features on bootstrap samples,
+    as in the study (METHOD.md).
+    """
+    return RandomForestRegressor(
+        n_estimators=limits.n_estimators, max_leaf_nodes=limits.max_leaf_nodes,
+        max_depth=limits.max_depth, min_samples_leaf=limits.min_samples_leaf,
+        max_features=max(1, n_features // 3), bootstrap=True, random_state=random_state,
+        n_jobs=n_jobs)
+
+
+def state_values(dataset, state):
+    """Return the true values (n,) in SI units of ``state`` in a study or joint dataset."""
+    values = np.asarray(dataset.values, dtype=float)
+    if values.ndim == 2:
+        return values[:, STATES.index(state)]
+    present = set(np.atleast_1d(dataset.states))
+    if state not in present:
+        raise ValueError(f'the dataset varies {sorted(present)}, not {state!r}')
+    return values
+
+
+def recording_groups(dataset):
+    """
+    Return one integer id per row naming its recording.
+
+    A study file's recording numbers may restart at each value, so a recording is the
+    pair (value, recording); holding out a group holds out one whole recording.
+    """
+    values = np.asarray(dataset.values, dtype=float)
+    keys = np.column_stack([np.asarray(dataset.recording, dtype=float),
+                            values.reshape(len(values), -1)])
+    return np.unique(keys, axis=0, return_inverse=True)[1].reshape(-1)
+
+
+def dataset_features(dataset, spec, rate_hz):
+    """
+    Return the features (n, k) of every row, computed recording by recording.
+
+    Rows of a recording are taken in ``sample`` order, as a stream would see them;
+    warm-up rows are NaN (drop them with ``np.isfinite(X).all(axis=1)``).
+    """
+    groups = recording_groups(dataset)
+    features = np.full((len(groups), spec.n_features), np.nan)
+    for group in np.unique(groups):
+        rows = np.flatnonzero(groups == group)
+        rows = rows[np.argsort(np.asarray(dataset.sample)[rows], kind='stable')]
+        imu = None if dataset.imu is None else dataset.imu[rows]
+        features[rows] = features_from_recording(dataset.hpv[rows], imu, spec, rate_hz)
+    return features
+
+
+def dataset_rate_hz(dataset):
+    """Return the sample rate in Hz recorded in the dataset's pretreatment.json."""
+    return pretreatment_of(dataset.metadata).rate_hz
+
+
+def pretreatment_of(metadata):
+    """
+    Return the :class:`PretreatmentSettings` the HPVs of a dataset were formed with.
+
+    ``metadata`` is the dataset's pretreatment.json: its ``pretreatment`` entry, or for
+    files that give only ``rate_hz``, ``smoothing`` and ``tare_samples``, those with the
+    remaining settings at their defaults. The robot must run the same.
+    """
+    if 'pretreatment' in metadata:
+        return PretreatmentSettings.from_dict(metadata['pretreatment'])
+    settings = {'rate_hz': float(metadata['rate_hz']),
+                'smoothing': SmoothingSettings.from_dict(metadata['smoothing'])}
+    if 'tare_samples' in metadata:
+        settings['tare_samples'] = int(metadata['tare_samples'])
+    return PretreatmentSettings(**settings)
+
+
+def training_rows(dataset, state, spec):
+    """Return the complete feature rows (n, k), their state values (n,) and groups (n,)."""
+    features = dataset_features(dataset, spec, dataset_rate_hz(dataset))
+    keep = np.isfinite(features).all(axis=1)
+    return features[keep], state_values(dataset, state)[keep], recording_groups(dataset)[keep]
+
+
+def grouped_cv_predict(features, values, groups, spec, limits, random_state, n_splits, n_jobs):
+    """Return out-of-recording predictions (n,): each from a forest that never saw it."""
+    n_splits = min(n_splits, len(np.unique(groups)))
+    return cross_val_predict(make_forest(spec.n_features, limits, random_state, n_jobs=n_jobs),
+                             features, values, groups=groups, cv=GroupKFold(n_splits))
+
+
+def train_state_model(dataset, state, spec, limits=ForestLimits(), random_state=0,
+                      n_jobs=1, cv_splits=5, selection=None, dataset_name=''):
+    """
+    Train one state's forest and return its :class:`StateModel`.
+
+    ``dataset`` is a study experiment file or a joint file (``datasets.read_dataset``);
+    ``spec`` the :class:`FeatureSpec`; ``limits`` the forest's :class:`ForestLimits`;
+    ``cv_splits`` the folds of the grouped cross-validation (0 skips it, for quick
+    tests); ``selection`` how the sensors were chosen (recorded in the manifest).
+    """
+    from lateral_line_estimator.bundle import StateModel
+    features, values, groups = training_rows(dataset, state, spec)
+    if len(values) == 0:
+        raise ValueError(f'no complete feature rows for {state} in {dataset_name or "dataset"}')
+    forest = make_forest(spec.n_features, limits, random_state, n_jobs=n_jobs)
+    forest.fit(features, values)
+    metrics = {'in_sample': regression_metrics(values, forest.predict(features))}
+    if cv_splits:
+        predicted = grouped_cv_predict(features, values, groups, spec, limits, random_state,
+                                       cv_splits, n_jobs)
+        metrics['grouped_cv'] = regression_metrics(values, predicted)
+        metrics['grouped_cv']['n_splits'] = int(min(cv_splits, len(np.unique(groups))))
+    packed = PackedForest.from_sklearn(forest)
+    state_spec = STATE_SPECS[state]
+    return StateModel(
+        state=state, unit=state_spec.unit, description=state_spec.description,
+        features=spec, forest=packed,
+        feature_min=features.min(axis=0), feature_max=features.max(axis=0),
+        state_min=float(values.min()), state_max=float(values.max()), metrics=metrics,
+        hyperparameters={**limits.to_dict(), 'max_features': max(1, spec.n_features // 3),
+                         'bootstrap': True, 'random_state': random_state},
+        selection=dict(selection or {}),
+        dataset={'file': dataset_name, 'rows': int(len(values)),
+                 'recordings': int(len(np.unique(groups)))})
+
+
+def dataset_info(data_dir, metadata):
+    """Return the bundle's description of its training data directory."""
+    if not isinstance(metadata.get('simulated'), bool):
+        raise ValueError(f'{Path(data_dir) / "pretreatment.json"} must say whether the data '
+                         'are simulated ("simulated": true or false)')
+    return {'directory': Path(data_dir).name, 'pretreatment_json': metadata,
+            'simulated': metadata['simulated'], 'seed': metadata.get('seed')}
+
+
+def state_file(data_dir, state):
+    """Return the path of a state's experiment file in a dataset directory."""
+    return Path(data_dir) / f'{state}.csv'

@@ -1,0 +1,93 @@
+"""Training on simulated study files: features, metrics, the train command's bundle."""
+
+import json
+
+from lateral_line_estimator import cli
+from lateral_line_estimator.bundle import load_bundle
+from lateral_line_estimator.datasets import read_dataset
+from lateral_line_estimator.features import features_from_recording, FeatureSpec
+from lateral_line_estimator.layout import NOMINAL
+from lateral_line_estimator.pretreatment import StreamPretreatment
+from lateral_line_estimator.sim.study import simulate_recording, StudyProtocol
+from lateral_line_estimator.training import (dataset_features, ForestLimits, pretreatment_of,
+                                             recording_groups, train_state_model)
+import numpy as np
+import pytest
+
+SMALL = ['--recordings', '2', '--samples', '120', '--lead-in-s', '2', '--warmup-s', '3']
+
+
+@pytest.fixture(scope='module')
+def study_dir(tmp_path_factory):
+    """Small simulated alpha and d experiments (2 recordings of 120 samples per value)."""
+    out = tmp_path_factory.mktemp('study')
+    for state in ('alpha', 'd'):
+        assert cli.main(['simulate', '--experiment', state, '--out', str(out), '--imu',
+                         '--seed', '3', *SMALL]) == 0
+    return out
+
+
+def test_dataset_hpvs_are_what_the_robot_stream_computes():
+    protocol = StudyProtocol(recordings=1, samples=50, lead_in_s=1.0, warmup_s=1.0)
+    hpv, _, raw = simulate_recording(NOMINAL.replace(alpha=0.5, gamma=0.2), protocol, seed=4)
+    stream = StreamPretreatment(protocol.pretreatment)
+    stream.start_tare()
+    rows = [stream.push(p, a) for p, a in zip(raw.pressure_pa, raw.accel_mps2)]
+    assert rows[:protocol.tare_samples] == [None] * protocol.tare_samples
+    np.testing.assert_array_equal(np.array(rows[-protocol.samples:]), hpv)
+
+
+def test_features_follow_recordings_and_sample_order(study_dir):
+    dataset = read_dataset(study_dir / 'alpha.csv')
+    spec = FeatureSpec('window', ('P0', 'PL1', 'PR1'), window_s=1.0)
+    features = dataset_features(dataset, spec, 50.0)
+    groups = recording_groups(dataset)
+    assert len(np.unique(groups)) == 19 * 2
+    rows = np.flatnonzero(groups == groups[500])
+    np.testing.assert_array_equal(
+        features[rows], features_from_recording(dataset.hpv[rows], dataset.imu[rows], spec, 50.0))
+    assert np.isnan(features[rows[:49]]).all() and np.isfinite(features[rows[49:]]).all()
+
+
+def test_train_state_model_records_both_metrics(study_dir):
+    dataset = read_dataset(study_dir / 'alpha.csv')
+    spec = FeatureSpec('sample', ('P0', 'PL1', 'PR1', 'PL2'))
+    model = train_state_model(dataset, 'alpha', spec, ForestLimits(8, max_leaf_nodes=128),
+                              cv_splits=2, dataset_name='alpha.csv')
+    in_sample, grouped = model.metrics['in_sample'], model.metrics['grouped_cv']
+    assert in_sample['n'] == grouped['n'] == len(dataset)
+    # The study's in-sample figure is optimistic; holding out recordings is not.
+    assert in_sample['r2'] > grouped['r2'] > 0.5
+    assert len(grouped['mae_per_value']) == 19
+    assert model.state_min == pytest.approx(-np.pi / 2) and model.unit == 'rad'
+    assert model.forest.n_trees == 8 and model.forest.n_features == 4
+    np.testing.assert_array_equal(model.feature_min, dataset.hpv[:, [0, 1, 5, 2]].min(axis=0))
+    with pytest.raises(ValueError, match='not'):
+        train_state_model(dataset, 'd', spec, ForestLimits(2), cv_splits=0)
+
+
+def test_train_command_writes_a_loadable_bundle(study_dir, tmp_path, capsys):
+    out = tmp_path / 'models'
+    assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'alpha',
+                     'd', '--sensors', 'alpha=P0,PL1,PR1', '--sensors', 'd=P0,PL1,PL2,PR1',
+                     '--feature-set', 'd=window', '--window-s', '1.0', '--n-estimators', '6',
+                     '--max-leaf-nodes', '64', '--cv-splits', '2']) == 0
+    bundle = load_bundle(out)
+    assert bundle.simulated is True
+    assert bundle.pretreatment == pretreatment_of(read_dataset(study_dir / 'd.csv').metadata)
+    assert bundle.models['d'].features == FeatureSpec('window', ('P0', 'PL1', 'PL2', 'PR1'),
+                                                      1.0)
+    manifest = json.loads((out / 'manifest.json').read_text())
+    entry = manifest['states']['alpha']
+    assert entry['hyperparameters']['n_estimators'] == 6
+    assert entry['hyperparameters']['max_leaf_nodes'] == 64
+    assert entry['selection'] == {'source': 'given', 'm_r': 3}
+    assert entry['dataset']['file'] == 'alpha.csv'
+    assert manifest['dataset']['pretreatment_json']['seed'] == 3
+    assert 'grouped-CV R^2' in capsys.readouterr().out
+
+
+def test_train_command_needs_sensors(study_dir, tmp_path, capsys):
+    assert cli.main(['train', '--data', str(study_dir), '--out', str(tmp_path),
+                     '--states', 'd']) == 1
+    assert "no sensors for ['d']" in capsys.readouterr().err
