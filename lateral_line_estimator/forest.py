@@ -289,6 +289,8 @@ class PackedForest:
             nodes['feature'] = np.where(is_leaf, -2, self.feature[span])
             nodes['threshold'] = np.where(is_leaf, -2.0, self.threshold[span])
             tree_state = Tree(self.n_features, np.ones(1, dtype=np.intp), 1)
+            # Tree has no public constructor from node arrays; __setstate__ is what
+            # unpickling calls, here fed from memory.
             tree_state.__setstate__({
                 'max_depth': _tree_depth(self.left[span] - start, self.right[span] - start,
                                          np.zeros(1, dtype=np.int64)),
@@ -300,7 +302,6 @@ class PackedForest:
             tree.tree_ = tree_state
             tree.n_features_in_ = self.n_features
             tree.n_outputs_ = 1
-            tree.max_features_ = self.n_features
             forest.estimators_.append(tree)
         forest.n_features_in_ = self.n_features
         forest.n_outputs_ = 1

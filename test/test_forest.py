@@ -1,9 +1,14 @@
 """The packed forest evaluator against real scikit-learn forests."""
 
+from pathlib import Path
+import subprocess
+import sys
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from lateral_line_estimator import forest as forest_module
 from lateral_line_estimator.forest import ForestSet, PackedForest
+from lateral_line_estimator.layout import STATES
 import numpy as np
 import pytest
 from sklearn.ensemble import ExtraTreesRegressor, RandomForestRegressor
@@ -346,3 +351,17 @@ def test_forest_set_rejects_wrong_features(forests):
         forest_set.predict({'one': np.zeros((2, 1)), 'three': np.zeros((3, 3))})
     with pytest.raises(ValueError, match='at least one'):
         ForestSet({})
+
+
+def test_benchmark_smoke_run_reports_parity():
+    """The benchmark runs (quick mode) and its parity column stays within tolerance."""
+    script = Path(__file__).resolve().parents[1] / 'benchmarks' / 'forest_inference.py'
+    run = subprocess.run(
+        [sys.executable, str(script), '--quick', '--configs', 'shipped', '--n-jobs', '1',
+         '--parity-samples', '100'],
+        capture_output=True, text=True, timeout=120, check=True)
+    rows = [line.split() for line in run.stdout.splitlines()
+            if line.split() and line.split()[0] in STATES]
+    assert [row[0] for row in rows] == list(STATES)
+    assert max(float(row[-1]) for row in rows) <= TOLERANCE
+    assert 'ForestSet.predict_one' in run.stdout
