@@ -365,3 +365,16 @@ def test_benchmark_smoke_run_reports_parity():
     assert [row[0] for row in rows] == list(STATES)
     assert max(float(row[-1]) for row in rows) <= TOLERANCE
     assert 'ForestSet.predict_one' in run.stdout
+
+
+def test_single_leaf_trees_next_to_deep_ones(forests):
+    """A depth-0 forest (constant target) evaluates alone and beside deep forests."""
+    X, _ = synthetic(50, 2, seed=8)
+    constant = PackedForest.from_sklearn(DecisionTreeRegressor().fit(X, np.full(50, 0.25)))
+    assert (constant.n_nodes, constant.max_depth) == (1, 0)
+    assert np.array_equal(constant.predict(X), np.full(50, 0.25))
+    model, rows = forests['nine']
+    result = ForestSet({'c': constant, 'nine': PackedForest.from_sklearn(model)}).predict_one(
+        {'c': X[0], 'nine': rows[0]})
+    assert result['c'] == (0.25, 0.0)
+    assert abs(result['nine'][0] - model.predict(rows[:1])[0]) <= TOLERANCE
