@@ -1,0 +1,100 @@
+"""
+``lateral-line record``: a simulated flume session written as a rosbag2 bag.
+
+The simulator runs a schedule (or one held state) and its samples take the robot's
+path: board frame, binary encoding, the driver's parser, readings and stamps. The bag
+holds the nine ``pressure/<sensor>`` topics and ``imu/data_raw`` (sensor-data QoS) and
+the ground truth ``ground_truth/relative_states`` and ``ground_truth/flow_on``
+(reliable); docs/bags.md describes it. Every session starts with still water (flow and
+fin stopped), marked by ``flow_on`` false, so that the estimator's tare sees still water.
+"""
+
+import json
+import math
+from pathlib import Path
+import sys
+
+from lateral_line_estimator.bagio import STORAGES
+from lateral_line_estimator.recording import (DEFAULT_START_TIME_NS, record_bag,
+                                              RecordSettings, truncated)
+from lateral_line_estimator.schedule import Schedule
+from lateral_line_estimator.sim import SimConfig
+from lateral_line_estimator.virtual_board import parse_state
+
+#: Flow-on seconds of a ``--state`` session when no ``--duration`` is given.
+DEFAULT_STATE_DURATION_S = 30.0
+
+
+def register(subparsers):
+    """Add the ``record`` subcommand."""
+    parser = subparsers.add_parser(
+        'record', help='simulate a flume session and write it as a rosbag2 bag',
+        description=__doc__.strip().split('\n\n')[1])
+    parser.add_argument('--out', required=True, type=Path,
+                        help='bag directory to create (must not exist)')
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument('--schedule', type=Path,
+                        help='YAML schedule of held states (lateral_line_estimator.schedule)')
+    source.add_argument('--state', action='append', default=[], metavar='NAME=VALUE',
+                        help='held relative state in SI units (m, rad, Hz), repeatable; '
+                             'the others stay nominal')
+    parser.add_argument('--duration', type=float, metavar='S',
+                        help='total length in s including the lead-in (default: the '
+                             f'schedule; with --state the lead-in + '
+                             f'{DEFAULT_STATE_DURATION_S:g} s); a schedule is cut, or its '
+                             'last step held, to this length')
+    parser.add_argument('--lead-in-s', type=float, default=5.0,
+                        help='still water at the start with --state, s (a schedule sets '
+                             'its own lead_in_s)')
+    parser.add_argument('--seed', type=int, default=0, help='simulator seed')
+    parser.add_argument('--rate-hz', type=float, default=50.0, help='board frame rate, Hz')
+    parser.add_argument('--storage', choices=STORAGES, default=STORAGES[0],
+                        help='rosbag2 storage (MCAP chunks are zstd-compressed)')
+    parser.add_argument('--namespace', default='',
+                        help='robot namespace of every topic (e.g. /fish2)')
+    parser.add_argument('--sim-config', type=Path, help='YAML overrides of SimConfig')
+    parser.add_argument('--start-time-s', type=float, default=DEFAULT_START_TIME_NS * 1e-9,
+                        help='stamp of the first frame, s since the Unix epoch (fixed by '
+                             'default, so a bag depends on its command line only)')
+    parser.add_argument('--json', action='store_true', help='print the summary as JSON')
+    parser.set_defaults(func=run)
+
+
+def session_schedule(args):
+    """Return the session's Schedule from ``--schedule`` or ``--state``, cut to ``--duration``."""
+    if args.schedule is not None:
+        return truncated(Schedule.from_yaml(args.schedule), args.duration)
+    if not args.lead_in_s > 0:
+        raise ValueError(f'--lead-in-s must be positive (the tare needs still water), got '
+                         f'{args.lead_in_s}')
+    duration = DEFAULT_STATE_DURATION_S if args.duration is None \
+        else args.duration - args.lead_in_s
+    if not duration > 0:
+        raise ValueError(f'--duration {args.duration} s leaves no flow after the '
+                         f'{args.lead_in_s} s lead-in')
+    return Schedule.steady(parse_state(args.state), duration, lead_in_s=args.lead_in_s)
+
+
+def run(args):
+    """Record the bag and print its summary; return the exit code."""
+    if args.out.exists():
+        raise ValueError(f'{args.out} exists already; a bag is never overwritten')
+    if not (math.isfinite(args.start_time_s) and args.start_time_s >= 0):
+        raise ValueError(f'--start-time-s must be a time >= 0, got {args.start_time_s}')
+    schedule = session_schedule(args)
+    if schedule.segments[0].flow_on:
+        print(f'warning: {args.schedule} starts with the flow on: no still water for the '
+              "estimator's tare", file=sys.stderr)
+    settings = RecordSettings(
+        rate_hz=args.rate_hz, seed=args.seed, storage=args.storage, namespace=args.namespace,
+        start_time_ns=round(args.start_time_s * 1e9),
+        sim_config=SimConfig.from_yaml(args.sim_config) if args.sim_config else SimConfig())
+    summary = record_bag(args.out, schedule, settings)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f'{summary["path"]}: {summary["frames"]} frames, {summary["duration_s"]:g} s '
+              f'({summary["lead_in_s"]:g} s still-water lead-in), '
+              f'{sum(summary["messages"].values())} messages, '
+              f'{summary["size_bytes"] / 1e6:.2f} MB, {args.storage}')
+    return 0
