@@ -223,3 +223,88 @@ def plot_estimates(out_dir, estimates):
         pyplot.close(figure)
         paths.append(path)
     return paths
+
+
+def add_bag_options(parser):
+    """Add the options of ``lateral-line evaluate --bag`` besides ``--bag`` itself."""
+    parser.add_argument('--out', type=Path,
+                        help='with --bag: write estimates.csv, metrics.json and one '
+                             '<state>.png per state here (needed for a bag without truth)')
+    parser.add_argument('--namespace',
+                        help="with --bag: namespace of the bag's sensor topics "
+                             '(default: found from the topic names)')
+
+
+def _json_safe(value):
+    """Return ``value`` with NaN and inf turned into None (strict JSON)."""
+    if isinstance(value, dict):
+        return {key: _json_safe(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(item) for item in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _print_report(estimates, results, bundle, out):
+    counts = estimates.sync_counts
+    print(f'{estimates.bag} (namespace {estimates.namespace or "/"}): '
+          f'{len(estimates.stamp_ns)} frames ({counts.complete} complete, {counts.partial} '
+          f'partial, {counts.dropped} dropped)', file=out)
+    if bundle.simulated:
+        print('models trained on simulated data', file=out)
+    if not estimates.has_truth:
+        print('no ground truth in the bag: estimates only', file=out)
+        for state, flags in estimates.flags.items():
+            print(f'{state:6} {int((flags == 0).sum()):7d} valid estimates', file=out)
+        return
+    print(f'{"state":6} {"n":>7} {"R^2":>7} {"MAE":>10}  left out (lead-in, warm-up, '
+          'flagged, no truth)  MAE per true value', file=out)
+    for state, metrics in results.items():
+        spec = STATE_SPECS[state]
+        excluded = metrics['excluded']
+        per_value = ', '.join(f'{spec.to_report(value):g}: {spec.to_report(mae):.3g}'
+                              for value, mae in metrics['mae_per_value'])
+        print(f'{state:6} {metrics["n"]:7d} {metrics["r2"]:7.3f} '
+              f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3}  '
+              f'{excluded["lead_in"]}, {excluded["warm_up"]}, {excluded["flagged"]}, '
+              f'{excluded["no_truth"]}  [{spec.report_unit}] {per_value}', file=out)
+
+
+def evaluate_bag_command(bundle, args, out=None):
+    """
+    Run ``lateral-line evaluate --bag``: estimate, report, and write the files of ``--out``.
+
+    Prints a table, or with ``args.json`` one JSON object keyed by state (``mae``,
+    ``r2``, ``n`` in SI units, ``mae_per_value``, ``excluded``); returns the exit code.
+    """
+    import json
+    import sys
+    out = out or sys.stdout
+    estimates = estimate_bag(bundle, args.bag, namespace=args.namespace)
+    if not len(estimates.stamp_ns):
+        raise ValueError(f'{args.bag}: no sensor frame in the bag')
+    if estimates.has_truth:
+        results = bag_metrics(estimates)
+    elif args.out is None:
+        raise ValueError(f'{args.bag} has no ground truth: give --out DIR to export the '
+                         'estimates (CSV)')
+    else:
+        results = {state: {'mae': math.nan, 'r2': math.nan, 'n': 0,
+                           'valid_estimates': int((flags == 0).sum())}
+                   for state, flags in estimates.flags.items()}
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_estimates_csv(args.out / 'estimates.csv', estimates)
+        plot_estimates(args.out, estimates)
+        (args.out / 'metrics.json').write_text(
+            json.dumps(_json_safe(results), indent=1) + '\n')
+    if args.json:
+        json.dump(_json_safe(results), out)
+        out.write('\n')
+    else:
+        _print_report(estimates, results, bundle, out)
+        if args.out is not None:
+            print(f'wrote {args.out}/estimates.csv, metrics.json and '
+                  f'{", ".join(f"{state}.png" for state in results)}', file=out)
+    return 0

@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 import sys
 
+from lateral_line_estimator.bag_evaluation import add_bag_options, evaluate_bag_command
 from lateral_line_estimator.bundle import load_bundle
 from lateral_line_estimator.evaluation import check_same_pretreatment, evaluate_model
 from lateral_line_estimator.layout import STATE_SPECS, STATES
@@ -21,9 +22,13 @@ def register(subparsers):
         'evaluate', help='apply a model bundle to dataset CSVs: MAE, R^2, n per state',
         description=__doc__.strip().splitlines()[1])
     parser.add_argument('--models', required=True, type=Path, help='model bundle directory')
-    parser.add_argument('--data', required=True, type=Path,
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument('--data', type=Path,
                         help='dataset directory (<state>.csv files and/or joint.csv, '
                              'pretreatment.json)')
+    source.add_argument('--bag', type=Path,
+                        help='rosbag2 bag: run the online estimator over it (docs/bags.md)')
+    add_bag_options(parser)
     parser.add_argument('--states', nargs='+', choices=STATES, metavar='STATE',
                         help=f'states to evaluate (default: all the bundle has; {STATES})')
     parser.add_argument('--json', action='store_true',
@@ -71,6 +76,8 @@ def _print_table(results, out):
 def run(args):
     """Evaluate the bundle; print a table or, with ``--json``, one JSON object."""
     bundle = load_bundle(args.models, states=args.states)
+    if args.bag is not None:
+        return evaluate_bag_command(bundle, args)
     results = evaluate_directory(bundle, args.data)
     if args.json:
         json.dump(results, sys.stdout)
