@@ -81,6 +81,7 @@ setup(
             'estimator = lateral_line_estimator.nodes.estimator_node:main',
             'serial_driver = lateral_line_estimator.nodes.serial_driver:main',
             'virtual_stm32 = lateral_line_estimator.virtual_board:main',
+            'bag_replay = lateral_line_estimator.nodes.bag_replay:main',
         ],
     },
 )
