@@ -17,7 +17,6 @@ from lateral_line_estimator.layout import STATE_SPECS, STATES
 from lateral_line_estimator.pretreatment import PretreatmentSettings, SmoothingSettings
 import numpy as np
 from sklearn.ensemble import RandomForestRegressor
-from sklearn.model_selection import cross_val_predict, GroupKFold
 
 
 @dataclass(frozen=True)
@@ -117,18 +116,29 @@ def pretreatment_of(metadata):
     return PretreatmentSettings(**settings)
 
 
-def training_rows(dataset, state, spec):
-    """Return the complete feature rows (n, k), their state values (n,) and groups (n,)."""
+def cv_folds(dataset, state, n_splits):
+    """
+    Return the grouped cross-validation fold (0..n_splits-1) of every row.
+
+    The analysis' folds (``analysis.experiment.Experiment.folds``): whole recordings
+    held out, and in a study file every fold holds out one recording of every value, so
+    training and the analysis report the same held-out figures.
+    """
+    from lateral_line_estimator.analysis.experiment import experiments_from_dataset
+    experiment = next(item for item in experiments_from_dataset(dataset) if item.state == state)
+    return experiment.folds(n_splits)
+
+
+def training_rows(dataset, state, spec, n_splits=5):
+    """
+    Return the complete feature rows (n, k), their state values (n,) and CV folds (n,).
+
+    ``n_splits`` 0 gives no folds (None).
+    """
     features = dataset_features(dataset, spec, dataset_rate_hz(dataset))
     keep = np.isfinite(features).all(axis=1)
-    return features[keep], state_values(dataset, state)[keep], recording_groups(dataset)[keep]
-
-
-def grouped_cv_predict(features, values, groups, spec, limits, random_state, n_splits, n_jobs):
-    """Return out-of-recording predictions (n,): each from a forest that never saw it."""
-    n_splits = min(n_splits, len(np.unique(groups)))
-    return cross_val_predict(make_forest(spec.n_features, limits, random_state, n_jobs=n_jobs),
-                             features, values, groups=groups, cv=GroupKFold(n_splits))
+    folds = cv_folds(dataset, state, n_splits)[keep] if n_splits else None
+    return features[keep], state_values(dataset, state)[keep], folds
 
 
 def train_state_model(dataset, state, spec, limits=ForestLimits(), random_state=0,
@@ -141,18 +151,20 @@ def train_state_model(dataset, state, spec, limits=ForestLimits(), random_state=
     ``cv_splits`` the folds of the grouped cross-validation (0 skips it, for quick
     tests); ``selection`` how the sensors were chosen (recorded in the manifest).
     """
+    # Imported here: the analysis and the bundle build on this module's functions.
+    from lateral_line_estimator.analysis.sweep import grouped_cv_predict
     from lateral_line_estimator.bundle import StateModel
-    features, values, groups = training_rows(dataset, state, spec)
+    features, values, folds = training_rows(dataset, state, spec, cv_splits)
     if len(values) == 0:
         raise ValueError(f'no complete feature rows for {state} in {dataset_name or "dataset"}')
     forest = make_forest(spec.n_features, limits, random_state, n_jobs=n_jobs)
     forest.fit(features, values)
     metrics = {'in_sample': regression_metrics(values, forest.predict(features))}
     if cv_splits:
-        predicted = grouped_cv_predict(features, values, groups, spec, limits, random_state,
-                                       cv_splits, n_jobs)
-        metrics['grouped_cv'] = regression_metrics(values, predicted)
-        metrics['grouped_cv']['n_splits'] = int(min(cv_splits, len(np.unique(groups))))
+        predicted = grouped_cv_predict(
+            make_forest(spec.n_features, limits, random_state, n_jobs=n_jobs),
+            features, values, folds, cv_splits)
+        metrics['grouped_cv'] = {**regression_metrics(values, predicted), 'n_splits': cv_splits}
     packed = PackedForest.from_sklearn(forest)
     state_spec = STATE_SPECS[state]
     return StateModel(
@@ -164,7 +176,7 @@ def train_state_model(dataset, state, spec, limits=ForestLimits(), random_state=
                          'bootstrap': True, 'random_state': random_state},
         selection=dict(selection or {}),
         dataset={'file': dataset_name, 'rows': int(len(values)),
-                 'recordings': int(len(np.unique(groups)))})
+                 'recordings': int(len(np.unique(recording_groups(dataset))))})
 
 
 def dataset_info(data_dir, metadata):
