@@ -77,11 +77,6 @@ class VortexStreet:
         self._shed_until = start_time_s
         self._vortices = np.empty((0, 6))
 
-    @property
-    def vortex_count(self):
-        """Return the number of vortices in the table."""
-        return len(self._vortices)
-
     def _phase(self, time_s):
         return self._anchor_phase + 2.0 * math.pi * self._frequency * (time_s - self._anchor_time)
 
