@@ -15,4 +15,26 @@
     stuck_frames: 25                  # identical consecutive readings that mark a sensor stuck
     diagnostics_period_s: 1.0
 /**/estimator:
-  ros__parameters: {}
+  ros__parameters:
+    models_dir: ''                    # model bundle directory; '' = the installed models/
+    states: []                        # states to estimate, e.g. [alpha, f]; [] = all in the bundle
+    aggregation: median               # none | median | mean of the last aggregation_samples predictions
+    aggregation_samples: 25           # K predictions aggregated (25 = 0.5 s at 50 Hz)
+    publish_rate_hz: 0.0              # 0 = publish every frame; else a fixed rate
+    frame_id: base_link               # frame of relative_pose: the follower's body (REP-103)
+    tare_samples: 0                   # still-water frames averaged by a tare; 0 = the bundle's
+    hydrostatic_compensation: true    # correct pressures for posture changes from the IMU gravity direction
+    smoothing_sigma_s: 0.0            # 0 = the bundle's smoothing (any other value must equal it)
+    smoothing_width_sigmas: 3.0       # checked against the bundle only when smoothing_sigma_s > 0
+    range_margin: 0.5                 # fraction of a feature's training span tolerated outside it
+    sync_timeout_s: 0.1               # wait for a frame's missing messages
+    sync_hold_frames: 5               # frames a lost sensor reading is held before it counts as missing
+    diagnostics_period_s: 1.0
+/**/bag_replay:
+  ros__parameters:
+    bag: ''                           # bag directory or file to replay (required)
+    rate: 1.0                         # speed factor on the recorded timing; 0.0 = as fast as possible
+    loop: false                       # start again at the end of the bag
+    topics: []                        # topics to publish (relative or absolute); [] = all
+    namespace: ''                     # namespace the sensor topics were recorded under; '' = found, '/' = root
+    start_delay_s: 1.0                # wait before the first message, for subscribers to match

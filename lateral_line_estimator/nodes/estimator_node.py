@@ -1,0 +1,232 @@
+"""
+The ``estimator`` node: pressure and IMU topics in, relative-state estimates out.
+
+Thin wiring around the ROS-free core: :class:`FrameSynchronizer` assembles the driver's
+messages into frames by exact stamp, :class:`OnlineEstimator` turns each frame into
+estimates, and ``estimate_messages`` builds ``relative_pose`` and ``relative_states``.
+docs/estimator.md documents topics, parameters, flags and the tare procedure: the tare
+must be taken in still water, at start and after every ``tare`` service call; until it
+is done every estimate is invalid (NaN in ``relative_states``, variance 1e6 in the pose).
+"""
+
+from collections import deque
+from pathlib import Path
+import statistics
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from lateral_line_estimator.bundle import BundleError, load_bundle
+from lateral_line_estimator.estimator import AGGREGATIONS, OnlineEstimator
+from lateral_line_estimator.frame_sync import FrameSynchronizer
+from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
+from lateral_line_estimator.nodes.diagnostics import diagnostic_array
+from lateral_line_estimator.nodes.estimate_messages import (relative_pose_message,
+                                                            relative_states_message)
+from lateral_line_estimator.pretreatment import SmoothingSettings
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import FluidPressure, Imu
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+PACKAGE = 'lateral_line_estimator'
+#: Update latencies kept for the diagnostics' median and maximum.
+LATENCY_HISTORY = 500
+#: Sensor-data QoS (best effort, volatile) with a 1 s queue at 50 Hz instead of 5
+#: messages: an executor stalled for 0.1 s (a loaded Pi) would otherwise lose frames.
+SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+
+
+def default_models_dir():
+    """Return the installed share/<package>/models, or the source tree's models/ from a venv."""
+    from ament_index_python.packages import (get_package_share_directory,
+                                             PackageNotFoundError)
+    try:
+        return str(Path(get_package_share_directory(PACKAGE)) / 'models')
+    except PackageNotFoundError:
+        return str(Path(__file__).resolve().parents[2] / 'models')
+
+
+def stamp_ns(header):
+    """Return a std_msgs/Header stamp as integer ns."""
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+class EstimatorNode(Node):
+    """Subscribe to the sensors, estimate, publish; see the module docstring."""
+
+    def __init__(self, **node_options):
+        super().__init__('estimator', **node_options)
+        value = self._declare_parameters()
+        models_dir = value['models_dir'] or default_models_dir()
+        self.bundle = load_bundle(models_dir, states=value['states'] or None)
+        smoothing = None
+        if value['smoothing_sigma_s'] > 0:
+            smoothing = SmoothingSettings(value['smoothing_sigma_s'],
+                                          value['smoothing_width_sigmas'])
+        self.estimator = OnlineEstimator(
+            self.bundle, aggregation=value['aggregation'],
+            aggregation_samples=value['aggregation_samples'],
+            tare_samples=value['tare_samples'] or None,
+            hydrostatic_compensation=value['hydrostatic_compensation'],
+            smoothing=smoothing, range_margin=value['range_margin'])
+        self.sync = FrameSynchronizer(value['sync_timeout_s'], value['sync_hold_frames'])
+        self.frame_id = value['frame_id']
+        self._latencies_s = deque(maxlen=LATENCY_HISTORY)
+        self._latest = None
+        self._last_flagged = {}
+        self._pose_publisher = self.create_publisher(
+            PoseWithCovarianceStamped, 'relative_pose', 10)
+        self._states_publisher = self.create_publisher(Float64MultiArray, 'relative_states', 10)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        for sensor, topic in zip(SENSORS, SENSOR_TOPICS):
+            self.create_subscription(
+                FluidPressure, f'pressure/{topic}',
+                lambda message, sensor=sensor: self._on_pressure(sensor, message), SENSOR_QOS)
+        self.create_subscription(Imu, 'imu/data_raw', self._on_imu, SENSOR_QOS)
+        self.create_service(Trigger, 'tare', self._on_tare)
+        self.create_timer(self.sync.timeout_s / 2, self._on_sync_timer)
+        self.publish_rate_hz = value['publish_rate_hz']
+        if self.publish_rate_hz > 0:
+            self.create_timer(1.0 / self.publish_rate_hz, self._on_publish_timer)
+        self.create_timer(value['diagnostics_period_s'], self._publish_diagnostics)
+        self.get_logger().info(
+            f'estimating {list(self.estimator.states)} with bundle {self.bundle.path}'
+            f'{" (trained on simulated data)" if self.bundle.simulated else ""}; '
+            f'taring over {self.estimator.settings.tare_samples} frames: keep the water still')
+
+    def _declare_parameters(self):
+        """Declare every parameter once; return {name: value}."""
+        float_type, int_type = 'float (s, Hz as named)', 'integer'
+        declarations = (
+            ('models_dir', '', 'model bundle directory; empty: the installed models/'),
+            ('states', Parameter.Type.STRING_ARRAY,
+             'states to estimate (d, A, f, phi, alpha, beta, gamma); empty: all in the bundle'),
+            ('aggregation', 'median',
+             f'aggregation of the last aggregation_samples predictions: {list(AGGREGATIONS)}'),
+            ('aggregation_samples', 25, f'{int_type}: predictions aggregated (K)'),
+            ('publish_rate_hz', 0.0, f'{float_type}: estimate publish rate; 0: every frame'),
+            ('frame_id', 'base_link', 'frame of relative_pose: the follower body (REP-103)'),
+            ('tare_samples', 0,
+             f"{int_type}: still-water frames averaged by a tare; 0: the bundle's"),
+            ('hydrostatic_compensation', True,
+             'correct pressures for posture changes from the IMU gravity direction'),
+            ('smoothing_sigma_s', 0.0, f'{float_type}: Gaussian smoothing sigma; 0: the '
+             "bundle's (any other value must equal it: the forests were trained on it)"),
+            ('smoothing_width_sigmas', 3.0, 'window length in sigmas, checked as sigma'),
+            ('range_margin', 0.5,
+             "fraction of each feature's training span tolerated outside it"),
+            ('sync_timeout_s', 0.1, f"{float_type}: wait for a frame's missing messages"),
+            ('sync_hold_frames', 5,
+             f'{int_type}: frames a lost sensor is held before it counts as missing'),
+            ('diagnostics_period_s', 1.0, f'{float_type}: diagnostics publish period'),
+        )
+        return {name: self.declare_parameter(
+                    name, default, ParameterDescriptor(description=description)).value
+                for name, default, description in declarations}
+
+    def _on_pressure(self, sensor, message):
+        self._handle(self.sync.add_pressure(sensor, stamp_ns(message.header),
+                                            message.fluid_pressure, time.monotonic()))
+
+    def _on_imu(self, message):
+        accel = (message.linear_acceleration.x, message.linear_acceleration.y,
+                 message.linear_acceleration.z)
+        gyro = (message.angular_velocity.x, message.angular_velocity.y,
+                message.angular_velocity.z)
+        self._handle(self.sync.add_imu(stamp_ns(message.header), accel, gyro, time.monotonic()))
+
+    def _on_sync_timer(self):
+        self._handle(self.sync.poll(time.monotonic()))
+
+    def _handle(self, frames):
+        for frame in frames:
+            start = time.perf_counter()
+            self._latest = self.estimator.update(frame)
+            self._latencies_s.append(time.perf_counter() - start)
+            self._last_flagged = self._latest.flagged()
+            if self.publish_rate_hz == 0:
+                self._publish(self._latest)
+
+    def _on_publish_timer(self):
+        if self._latest is not None:
+            self._publish(self._latest)
+            self._latest = None
+
+    def _publish(self, estimate_set):
+        self._pose_publisher.publish(relative_pose_message(estimate_set, self.frame_id))
+        self._states_publisher.publish(relative_states_message(estimate_set))
+
+    def _on_tare(self, request, response):
+        self.estimator.request_tare()
+        samples = self.estimator.settings.tare_samples
+        response.success = True
+        response.message = (f'taring over the next {samples} frames '
+                            f'({samples / self.estimator.settings.rate_hz:.1f} s): the water '
+                            'must be still; estimates are invalid until it is done')
+        self.get_logger().info(response.message)
+        return response
+
+    def _publish_diagnostics(self):
+        counts = self.sync.counts
+        latencies_ms = [1e3 * value for value in self._latencies_s]
+        if not self.estimator.tared:
+            level, summary = 'WARN', ('taring: keep the water still' if self.estimator.taring
+                                      else 'not tared')
+        elif self._last_flagged:
+            level, summary = 'WARN', 'some states flagged'
+        else:
+            level, summary = 'OK', 'estimating'
+        values = {
+            'frames_complete': counts.complete,
+            'frames_partial': counts.partial,
+            'frames_dropped': counts.dropped,
+            'late_messages': counts.late_messages,
+            'sensors_withheld': ' '.join(self.sync.withheld_sensors) or 'none',
+            'update_latency_median_ms': statistics.median(latencies_ms) if latencies_ms
+            else 'n/a',
+            'update_latency_max_ms': max(latencies_ms) if latencies_ms else 'n/a',
+            'tare': ('taring' if self.estimator.taring
+                     else 'done' if self.estimator.tared else 'none'),
+            'bundle': self.bundle.path,
+            'trained_on_simulated_data': self.bundle.simulated,
+            'states': ' '.join(self.estimator.states),
+            'states_flagged': ' '.join(
+                f'{state}:{flags.name}' for state, flags in self._last_flagged.items())
+            or 'none',
+        }
+        status = {'name': f'{self.get_fully_qualified_name()}: estimator', 'level': level,
+                  'message': summary, 'hardware_id': str(self.bundle.path), 'values': values}
+        self._diagnostics_publisher.publish(
+            diagnostic_array(self.get_clock().now().to_msg(), [status]))
+
+
+def main(args=None):
+    """Run the estimator node; a bad bundle or parameter exits with code 1 and one message."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = EstimatorNode()
+        rclpy.spin(node)
+    except (BundleError, ValueError) as error:
+        logger = rclpy.logging.get_logger('estimator')
+        logger.fatal(f'cannot start: {error}')
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
