@@ -32,6 +32,7 @@ wake_length_m: 1.2               # m, vortices beyond this flume x are dropped
 separation_onset_rad: 0.2617993877991494     # 15 deg cross-flow: lee side starts to separate
 separation_full_rad: 0.6981317007977318      # 40 deg cross-flow: lee side fully separated
 separated_pressure_coefficient: -0.6         # base Cp of separated bluff-body flow
+lee_full_cosine: 0.5             # normal within 60 deg of the cross-flow: fully on the lee side
 
 # --- MS5803-01BA pressure sensors ---
 osr: 0                           # 0 = finest OSR whose 2 conversions fit one period (4096 at 50 Hz)

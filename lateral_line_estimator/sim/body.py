@@ -138,7 +138,8 @@ def separation_weight(free_stream_body, normals, config):
     ``free_stream_body`` (p, 3) is the stream (no wake) at each sensor in body axes. The
     lee side of the cross-flow separates once the cross-flow angle passes
     ``separation_onset_rad``, fully at ``separation_full_rad``; the windward side and
-    the nose stay attached.
+    the nose stay attached. A sensor counts fully as lee once the cosine between its
+    normal and the cross-flow reaches ``lee_full_cosine``, and partly below that.
     """
     cross = free_stream_body.copy()
     cross[:, 0] = 0.0
@@ -147,7 +148,7 @@ def separation_weight(free_stream_body, normals, config):
     onset = (angle - config.separation_onset_rad) / (
         config.separation_full_rad - config.separation_onset_rad)
     leeward = np.einsum('pk,pk->p', normals, cross) / np.maximum(cross_speed, 1e-12)
-    return _smoothstep(onset) * np.clip(2.0 * leeward, 0.0, 1.0)
+    return _smoothstep(onset) * np.clip(leeward / config.lee_full_cosine, 0.0, 1.0)
 
 
 def surface_pressure(inflow_body, free_speed, dphi_dt, normals, factors, separated, config):

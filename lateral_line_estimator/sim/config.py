@@ -71,6 +71,7 @@ class SimConfig:
     separation_onset_rad: float = math.radians(15.0)  # cross-flow angle where lee side separates
     separation_full_rad: float = math.radians(40.0)   # fully separated lee side beyond this
     separated_pressure_coefficient: float = -0.6      # base Cp of separated bluff-body flow
+    lee_full_cosine: float = 0.5             # normals within 60 deg of the cross-flow: fully lee
 
     # --- MS5803-01BA pressure sensors --------------------------------------------------
     osr: int = 0                             # 0: the finest OSR whose two conversions fit
