@@ -64,25 +64,39 @@ class Dataset:
         return len(self.sample)
 
 
-def _format_rows(columns, formats):
+def _block_lines(block, fmt):
+    """
+    Return one text line per row of a (n,) or (n, k) block.
+
+    ``fmt`` None writes Python's shortest round-trip text, for state values in SI that
+    must read back exactly (0.8, not 0.80000000000000004); otherwise a printf format.
+    """
+    rows = np.asarray(block, dtype=float).reshape(len(block), -1)
+    if fmt is None:
+        return [','.join(map(repr, row)) for row in rows.tolist()]
     buffer = io.StringIO()
-    np.savetxt(buffer, np.column_stack(columns), fmt=formats, delimiter=',')
-    return buffer.getvalue()
+    np.savetxt(buffer, rows, fmt=fmt, delimiter=',')
+    return buffer.getvalue().splitlines()
+
+
+def _csv_lines(blocks):
+    """Return the CSV text of (block, format) pairs placed side by side."""
+    columns = [_block_lines(block, fmt) for block, fmt in blocks]
+    return ''.join(','.join(parts) + '\n' for parts in zip(*columns))
 
 
 def _pressure_columns(hpv, imu, count):
     hpv = np.asarray(hpv, dtype=float)
     if hpv.shape != (count, len(SENSORS)):
         raise ValueError(f'hpv must be ({count}, {len(SENSORS)}) Pa, got {hpv.shape}')
-    columns, formats, names = [hpv], ['%.4f'] * len(SENSORS), list(SENSORS)
+    blocks, names = [(hpv, '%.4f')], list(SENSORS)
     if imu is not None:
         imu = np.asarray(imu, dtype=float)
         if imu.shape != (count, len(IMU_COLUMNS)):
             raise ValueError(f'imu must be ({count}, {len(IMU_COLUMNS)}), got {imu.shape}')
-        columns.append(imu)
-        formats += ['%.6f'] * len(IMU_COLUMNS)
+        blocks.append((imu, '%.6f'))
         names += IMU_COLUMNS
-    return columns, formats, names
+    return blocks, names
 
 
 def write_study(path, state, values, recording, sample, hpv, imu=None):
@@ -96,8 +110,8 @@ def write_study(path, state, values, recording, sample, hpv, imu=None):
         raise ValueError(f'unknown state {state!r}; known: {list(STATES)}')
     values = np.asarray(values, dtype=float)
     count = len(values)
-    columns, formats, names = _pressure_columns(hpv, imu, count)
-    body = _format_rows([values, recording, sample, *columns], ['%.12g', '%d', '%d'] + formats)
+    blocks, names = _pressure_columns(hpv, imu, count)
+    body = _csv_lines([(values, None), (recording, '%d'), (sample, '%d'), *blocks])
     lines = ''.join(f'{state},{line}\n' for line in body.splitlines())
     header = ','.join([*STUDY_COLUMNS[:4], *names])
     Path(path).write_text(f'{header}\n{lines}', encoding='utf-8')
@@ -108,9 +122,8 @@ def write_joint(path, values, recording, sample, hpv, imu=None):
     values = np.asarray(values, dtype=float)
     if values.ndim != 2 or values.shape[1] != len(STATES):
         raise ValueError(f'values must be (n, {len(STATES)}), got {values.shape}')
-    columns, formats, names = _pressure_columns(hpv, imu, len(values))
-    body = _format_rows([recording, sample, values, *columns],
-                        ['%d', '%d'] + ['%.12g'] * len(STATES) + formats)
+    blocks, names = _pressure_columns(hpv, imu, len(values))
+    body = _csv_lines([(recording, '%d'), (sample, '%d'), (values, None), *blocks])
     header = ','.join([*JOINT_COLUMNS[:2 + len(STATES)], *names])
     Path(path).write_text(f'{header}\n{body}', encoding='utf-8')
 

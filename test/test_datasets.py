@@ -29,7 +29,7 @@ def test_study_file_has_exactly_the_study_columns_and_round_trips(tmp_path):
     dataset = read_dataset(path)
     assert dataset.experiment == 'alpha' and dataset.states == ('alpha',)
     assert len(dataset) == ROWS
-    assert dataset.values == pytest.approx(arrays['values'])
+    np.testing.assert_array_equal(dataset.values, arrays['values'])
     assert dataset.recording.tolist() == arrays['recording'].tolist()
     assert dataset.sample.tolist() == arrays['sample'].tolist()
     np.testing.assert_allclose(dataset.hpv, arrays['hpv'], atol=5e-5)
@@ -57,7 +57,7 @@ def test_joint_file_round_trips_with_metadata(tmp_path):
     dataset = read_dataset(path)
     assert dataset.states == STATES
     assert dataset.values.shape == (ROWS, 7)
-    np.testing.assert_allclose(dataset.values, values, rtol=1e-11)
+    np.testing.assert_array_equal(dataset.values, values)
     assert dataset.metadata == {'simulated': True, 'rate_hz': 50.0}
 
 

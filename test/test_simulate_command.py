@@ -22,7 +22,7 @@ def test_one_experiment_rows_columns_and_groups(tmp_path):
     dataset = read_dataset(path)
     grid = STATE_SPECS['d'].grid
     assert len(dataset) == len(grid) * 2 * 12
-    assert sorted(set(dataset.values)) == pytest.approx(sorted(grid))
+    assert sorted(set(dataset.values)) == list(grid), 'values read back exactly'
     assert sorted(set(dataset.recording)) == list(range(len(grid) * 2))
     for recording in set(dataset.recording):
         rows = dataset.recording == recording
