@@ -28,7 +28,7 @@ import numpy as np
 AGGREGATIONS = ('none', 'median', 'mean')
 
 __all__ = ['AGGREGATIONS', 'Estimate', 'EstimateFlag', 'EstimateSet', 'OnlineEstimator',
-           'SensorFrame']
+           'PredictionAggregator', 'SensorFrame']
 
 
 class EstimateFlag(enum.Flag):
@@ -86,31 +86,38 @@ class EstimateSet:
                 if not estimate.valid}
 
 
-class _Aggregator:
+class PredictionAggregator:
     """
-    Median or mean of the last K per-sample predictions of one state.
+    Median or mean of the last ``samples`` per-sample predictions of one state.
 
-    The std is that of the mixture of the K per-sample tree ensembles: the mean tree
+    ``method`` is one of :data:`AGGREGATIONS` ('none' passes predictions through). The
+    std is that of the mixture of the K per-sample tree ensembles: the mean tree
     variance plus the variance of the per-sample means (the wake-phase ripple).
     """
 
     def __init__(self, method, samples):
         self._method = method
         self._means = deque(maxlen=samples)
+        self._squares = deque(maxlen=samples)
         self._variances = deque(maxlen=samples)
 
     def clear(self):
+        """Forget the predictions (a gap, a missing sensor or a new tare)."""
         self._means.clear()
+        self._squares.clear()
         self._variances.clear()
 
     def push(self, mean, std):
+        """Add one prediction (mean, std in the state's unit); return the aggregate."""
         if self._method == 'none':
             return mean, std
         self._means.append(mean)
+        self._squares.append(mean * mean)
         self._variances.append(std * std)
         count = len(self._means)
         centre = sum(self._means) / count
-        spread = sum((m - centre) ** 2 for m in self._means) / count
+        # Sums over deques of floats run in C; this is on the per-frame path.
+        spread = max(sum(self._squares) / count - centre * centre, 0.0)
         value = statistics.median(self._means) if self._method == 'median' else centre
         return value, math.sqrt(sum(self._variances) / count + spread)
 
@@ -166,7 +173,7 @@ class OnlineEstimator:
         self._pretreatment = StreamPretreatment(settings, geometry)
         self._features = {state: StreamFeatures(model.features, settings.rate_hz)
                           for state, model in self._models.items()}
-        self._aggregators = {state: _Aggregator(aggregation, self.aggregation_samples)
+        self._aggregators = {state: PredictionAggregator(aggregation, self.aggregation_samples)
                              for state in self.states}
         self._sensor_indices = {state: np.array(model.features.sensor_indices)
                                 for state, model in self._models.items()}

@@ -4,7 +4,8 @@ import dataclasses
 import math
 
 from lateral_line_estimator.bundle import load_bundle
-from lateral_line_estimator.estimator import EstimateFlag, OnlineEstimator, SensorFrame
+from lateral_line_estimator.estimator import (EstimateFlag, OnlineEstimator,
+                                              PredictionAggregator, SensorFrame)
 from lateral_line_estimator.layout import NOMINAL, SENSORS
 from lateral_line_estimator.pretreatment import SmoothingSettings
 import numpy as np
@@ -186,3 +187,16 @@ def test_settings_that_would_change_the_features_are_refused(bundle):
     only = OnlineEstimator(bundle, states=('alpha',))
     frame = SensorFrame(1, np.full(9, 1e5), np.array([0, 0, 9.8]), np.zeros(3))
     assert list(only.update(frame).estimates) == ['alpha']
+
+
+def test_the_aggregate_spread_is_that_of_the_mixture_of_the_last_k_predictions():
+    mean = PredictionAggregator('mean', 3)
+    median = PredictionAggregator('median', 3)
+    for value in (5.0, 1.0, 2.0, 10.0):
+        aggregate, spread = mean.push(value, 0.1)
+        middle, _ = median.push(value, 0.1)
+    assert aggregate == pytest.approx(13.0 / 3) and middle == 2.0
+    assert spread == pytest.approx(math.sqrt(0.01 + np.var([1.0, 2.0, 10.0])))
+    assert PredictionAggregator('none', 3).push(4.0, 0.5) == (4.0, 0.5)
+    mean.clear()
+    assert mean.push(7.0, 0.2) == (7.0, pytest.approx(0.2))
