@@ -23,6 +23,16 @@ _STEP_KEYS = {'duration_s', 'flow_on', *STATES}
 _SCHEDULE_KEYS = {'lead_in_s', 'base', 'steps'}
 
 
+def _check_keys(mapping, known, source, where):
+    """Raise ``ValueError`` naming ``source`` unless ``mapping`` is a dict of known keys."""
+    if not isinstance(mapping, dict):
+        raise ValueError(f'{source}: {where} must be a mapping')
+    unknown = sorted(set(mapping) - set(known))
+    if unknown:
+        raise ValueError(f'{source}: {where} has unknown key(s) {unknown}; '
+                         f'known: {sorted(known)}')
+
+
 @dataclass(frozen=True)
 class Segment:
     """``duration_s`` (s) holding ``state`` (``RelativeState``), flow on or still water."""
@@ -89,28 +99,16 @@ class Schedule:
     @classmethod
     def from_dict(cls, data, source='schedule'):
         """Build from the YAML format's mapping; errors name ``source`` and the bad key."""
-        if not isinstance(data, dict):
-            raise ValueError(f'{source}: expected a mapping with a steps list')
-        unknown = sorted(set(data) - _SCHEDULE_KEYS)
-        if unknown:
-            raise ValueError(f'{source}: unknown key(s) {unknown}; '
-                             f'known: {sorted(_SCHEDULE_KEYS)}')
+        _check_keys(data, _SCHEDULE_KEYS, source, 'the schedule')
         base_values = data.get('base') or {}
-        bad = sorted(set(base_values) - set(STATES))
-        if bad:
-            raise ValueError(f'{source}: base has unknown state(s) {bad}; known: {list(STATES)}')
+        _check_keys(base_values, STATES, source, 'base')
         base = NOMINAL.replace(**{key: float(value) for key, value in base_values.items()})
         steps = data.get('steps')
         if not isinstance(steps, list) or not steps:
             raise ValueError(f'{source}: steps must be a non-empty list')
         segments = []
         for number, step in enumerate(steps, start=1):
-            if not isinstance(step, dict):
-                raise ValueError(f'{source}: step {number} must be a mapping')
-            unknown = sorted(set(step) - _STEP_KEYS)
-            if unknown:
-                raise ValueError(f'{source}: step {number} has unknown key(s) {unknown}; '
-                                 f'known: {sorted(_STEP_KEYS)}')
+            _check_keys(step, _STEP_KEYS, source, f'step {number}')
             if 'duration_s' not in step:
                 raise ValueError(f'{source}: step {number} needs duration_s')
             state = base.replace(**{key: float(step[key]) for key in STATES if key in step})

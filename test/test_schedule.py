@@ -55,6 +55,9 @@ def test_from_yaml_reads_the_documented_format(tmp_path):
     ('lead_in: 3\nsteps:\n  - {duration_s: 1}\n', 'lead_in'),
     ('base: {roll: 1}\nsteps:\n  - {duration_s: 1}\n', 'roll'),
     ('steps:\n  - {duration_s: -1}\n', 'duration_s'),
+    ('steps: [3]\n', 'step 1 must be a mapping'),
+    ('base: [1]\nsteps:\n  - {duration_s: 1}\n', 'base must be a mapping'),
+    ('- 1\n', 'the schedule must be a mapping'),
 ])
 def test_from_yaml_errors_name_the_file_and_the_problem(tmp_path, text, message):
     path = tmp_path / 'bad.yaml'
