@@ -5,7 +5,9 @@ The bag's sensor messages go, in log order, through the node's
 :class:`~lateral_line_estimator.frame_sync.FrameSynchronizer` (with the log time as the
 receive clock) into :class:`~lateral_line_estimator.estimator.OnlineEstimator` with the
 node's default settings, so the estimates equal those the ``estimator`` node publishes
-when the bag is replayed into it (test_bag_replay.py checks it).
+when the bag is replayed into it (test_bag_replay.py checks it). ``lateral-line evaluate
+--bag`` takes the node's parameters from the ``/**/estimator`` section of
+config/params.yaml, the file the launch file gives the node.
 
 Ground truth (``ground_truth/relative_states``, ``ground_truth/flow_on``; optional)
 belongs to the frame whose stamp equals its log time. Metrics leave out, and count:
@@ -25,7 +27,11 @@ from lateral_line_estimator.estimator import EstimateFlag, OnlineEstimator
 from lateral_line_estimator.evaluation import regression_metrics
 from lateral_line_estimator.frame_sync import FrameSynchronizer
 from lateral_line_estimator.layout import STATE_SPECS, STATES
+from lateral_line_estimator.pretreatment import SmoothingSettings
 import numpy as np
+import yaml
+
+PACKAGE = 'lateral_line_estimator'
 
 #: Flags of an estimate that is not ready yet (as opposed to one that is flagged).
 WARM_UP_FLAGS = EstimateFlag.NOT_TARED | EstimateFlag.TARING | EstimateFlag.WARMING_UP
@@ -69,6 +75,50 @@ class BagEstimates:
         return self.truth is not None
 
 
+def default_params_file():
+    """Return the package's config/params.yaml: installed share, else the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory(PACKAGE)) / 'config' / 'params.yaml'
+    except (ImportError, LookupError, OSError):
+        # No ament index (a venv without a ROS environment, or the package not installed).
+        return Path(__file__).resolve().parents[1] / 'config' / 'params.yaml'
+
+
+def estimator_parameters(path=None):
+    """
+    Return the estimator node's parameters (``/**/estimator`` section) of a params YAML.
+
+    ``path`` defaults to :func:`default_params_file`, the file the launch file passes to
+    the node; a missing section gives {} (the node's declared defaults).
+    """
+    path = Path(path) if path is not None else default_params_file()
+    with open(path, encoding='utf-8') as stream:
+        data = yaml.safe_load(stream) or {}
+    section = data.get('/**/estimator', data.get('estimator', {})) or {}
+    return dict(section.get('ros__parameters', {}) or {})
+
+
+def estimator_options(parameters):
+    """
+    Return (OnlineEstimator keyword arguments, FrameSynchronizer arguments) of node parameters.
+
+    The same translation as the estimator node's: ``tare_samples`` 0 and
+    ``smoothing_sigma_s`` 0 mean the bundle's; parameters not given keep the defaults.
+    """
+    options = {key: parameters[key] for key in
+               ('aggregation', 'aggregation_samples', 'hydrostatic_compensation',
+                'range_margin') if key in parameters}
+    if parameters.get('tare_samples'):
+        options['tare_samples'] = int(parameters['tare_samples'])
+    if parameters.get('smoothing_sigma_s', 0.0) > 0:
+        options['smoothing'] = SmoothingSettings(
+            parameters['smoothing_sigma_s'], parameters.get('smoothing_width_sigmas', 3.0))
+    sync = {key: parameters[key] for key in ('sync_timeout_s', 'sync_hold_frames')
+            if key in parameters}
+    return options, sync
+
+
 def estimate_bag(bundle, bag_path, namespace=None, states=None, sync_timeout_s=0.1,
                  sync_hold_frames=5, **estimator_options):
     """
@@ -76,8 +126,9 @@ def estimate_bag(bundle, bag_path, namespace=None, states=None, sync_timeout_s=0
 
     ``namespace`` the robot namespace of the sensor topics (None: found from the
     names); ``states`` the states to estimate (default: all of the bundle's);
-    ``sync_timeout_s``/``sync_hold_frames`` and ``estimator_options`` (keyword
-    arguments of :class:`OnlineEstimator`) default to the estimator node's parameters.
+    ``sync_timeout_s``/``sync_hold_frames`` (the node's ``sync_*`` parameters) and
+    ``estimator_options`` (keyword arguments of :class:`OnlineEstimator`, see
+    :func:`estimator_options`) keep their defaults when not given.
     """
     estimator = OnlineEstimator(bundle, states=states, **estimator_options)
     sync = FrameSynchronizer(sync_timeout_s, sync_hold_frames)
@@ -230,6 +281,10 @@ def add_bag_options(parser):
     parser.add_argument('--out', type=Path,
                         help='with --bag: write estimates.csv, metrics.json and one '
                              '<state>.png per state here (needed for a bag without truth)')
+    parser.add_argument('--params', type=Path,
+                        help='with --bag: YAML whose /**/estimator section sets the '
+                             "estimator's parameters (default: the package's "
+                             'config/params.yaml, as the launch file)')
     parser.add_argument('--namespace',
                         help="with --bag: namespace of the bag's sensor topics "
                              '(default: found from the topic names)')
@@ -281,7 +336,8 @@ def evaluate_bag_command(bundle, args, out=None):
     import json
     import sys
     out = out or sys.stdout
-    estimates = estimate_bag(bundle, args.bag, namespace=args.namespace)
+    options, sync = estimator_options(estimator_parameters(args.params))
+    estimates = estimate_bag(bundle, args.bag, namespace=args.namespace, **sync, **options)
     if not len(estimates.stamp_ns):
         raise ValueError(f'{args.bag}: no sensor frame in the bag')
     if estimates.has_truth:
