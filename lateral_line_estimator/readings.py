@@ -88,23 +88,24 @@ def readings_from_frame(frame, variance_pa2=DEFAULT_PRESSURE_VARIANCE_PA2,
     ``stuck_detector`` (a :class:`StuckSensorDetector`, updated here) adds stuck
     detection, which needs the frames in order.
     """
-    pressure = np.asarray(frame.pressure_pa, dtype=float)
+    pressure = np.array(frame.pressure_pa, dtype=float)
     flagged = (frame.status & _SENSOR_BITS) != 0
-    with np.errstate(invalid='ignore'):
-        out_of_range = ~((pressure >= PRESSURE_RANGE_PA[0]) & (pressure <= PRESSURE_RANGE_PA[1]))
+    # NaN fails both comparisons, so a non-finite reading is out of range too.
+    out_of_range = ~((pressure >= PRESSURE_RANGE_PA[0]) & (pressure <= PRESSURE_RANGE_PA[1]))
     if stuck_detector is None:
         stuck = np.zeros(len(SENSORS), dtype=bool)
     else:
         stuck = stuck_detector.update(pressure)
-    accel = np.asarray(frame.accel_mps2, dtype=float)
-    gyro = np.asarray(frame.gyro_radps, dtype=float)
+    variance = np.asarray(variance_pa2, dtype=float)
+    if variance.shape != pressure.shape:
+        variance = np.full(pressure.shape, variance)
+    accel = np.array(frame.accel_mps2, dtype=float)
+    gyro = np.array(frame.gyro_radps, dtype=float)
     return Readings(
         seq=frame.seq, mcu_time_us=frame.mcu_time_us, pressure_pa=pressure,
         pressure_valid=~(flagged | out_of_range | stuck), board_flagged=flagged,
-        out_of_range=out_of_range, stuck=stuck,
-        pressure_variance_pa2=np.broadcast_to(
-            np.asarray(variance_pa2, dtype=float), pressure.shape),
-        temperature_c=np.asarray(frame.temperature_c, dtype=float),
+        out_of_range=out_of_range, stuck=stuck, pressure_variance_pa2=variance,
+        temperature_c=np.array(frame.temperature_c, dtype=float),
         accel_mps2=accel, gyro_radps=gyro,
         imu_valid=bool(not frame.status & IMU_INVALID_BIT
                        and np.isfinite(accel).all() and np.isfinite(gyro).all()))

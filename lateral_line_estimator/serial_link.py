@@ -11,6 +11,8 @@ the diagnostics report.
 """
 
 from dataclasses import dataclass
+import os
+import select
 import threading
 import time
 
@@ -25,6 +27,8 @@ import serial
 PORT_OPEN = 'open'
 PORT_WAITING = 'waiting for port'
 PORT_CLOSED = 'closed'
+#: Most bytes taken by one read: 50 binary frames, far more than arrive between wake-ups.
+READ_BYTES = 4096
 
 
 @dataclass(frozen=True)
@@ -145,7 +149,7 @@ class SerialLink:
                 self._stop.wait(self.settings.reconnect_period_s)
                 continue
             try:
-                data = self._serial.read(self._serial.in_waiting or 1)
+                data = self._read()
             except (serial.SerialException, OSError) as error:
                 self._lost(error)
                 continue
@@ -155,6 +159,23 @@ class SerialLink:
                     frames = self._parser.feed(data)
                 for frame in frames:
                     self._deliver(frame, receive_ns)
+
+    def _read(self):
+        """
+        Return the bytes available now, waiting up to the read timeout for the first.
+
+        One select and one read per wake-up take whatever has arrived, where pyserial's
+        ``read`` would need a call for the first byte and another for the rest.
+        """
+        descriptor = self._serial.fileno()
+        ready, _, _ = select.select([descriptor], [], [], self.settings.read_timeout_s)
+        if not ready:
+            return b''
+        data = os.read(descriptor, READ_BYTES)
+        if not data:
+            raise serial.SerialException('device reports readiness to read but returned no '
+                                         'data (device disconnected?)')
+        return data
 
     def _open(self):
         try:

@@ -268,7 +268,9 @@ class PseudoTerminal:
         """Write all of ``data`` or as much as fits; return the bytes written."""
         try:
             return os.write(self.master, data)
-        except BlockingIOError:
+        except OSError:
+            # Full (EAGAIN) or the reader just hung up (EIO): the bytes are lost, as on a
+            # UART; the board carries on.
             return 0
 
 

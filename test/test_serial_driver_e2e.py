@@ -7,13 +7,13 @@ private namespace checks what arrives against what the board sent.
 """
 
 import json
-import os
 import signal
 import subprocess
 import sys
 
 from lateral_line_estimator.protocol import make_parser
 import numpy as np
+import pytest
 from test_serial_driver import connected, graph, RosGraph, wait_for  # noqa: F401
 
 BOARD = [sys.executable, '-m', 'lateral_line_estimator.virtual_board', '--lead-in-s', '0.5']
@@ -30,6 +30,22 @@ def start_board(tmp_path, *options):
 def finish(process, stats):
     assert process.wait(timeout=20) == 0
     return json.loads(stats.read_text())
+
+
+@pytest.fixture
+def boards():
+    """Yield a board starter (like start_board); kill the boards still running at the end."""
+    started = []
+
+    def start(tmp_path, *options):
+        board = start_board(tmp_path, *options)
+        started.append(board[0])
+        return board
+    yield start
+    for process in started:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
 
 
 def sent_frames(sent_log):
@@ -56,9 +72,9 @@ def settle(driver, collector):
     return collector.link_values()
 
 
-def test_every_frame_arrives_with_the_values_sent(graph, tmp_path):  # noqa: F811
-    process, path, stats_path, sent_log = start_board(tmp_path, '--duration', '4',
-                                                      '--state', 'A=0.4')
+def test_every_frame_arrives_with_the_values_sent(graph, boards, tmp_path):  # noqa: F811
+    process, path, stats_path, sent_log = boards(tmp_path, '--duration', '4',
+                                                 '--state', 'A=0.4')
     collector = graph.collector()
     driver = graph.driver(port=path, diagnostics_period_s=0.25)
     assert wait_for(lambda: connected(driver, collector))
@@ -89,8 +105,9 @@ def test_every_frame_arrives_with_the_values_sent(graph, tmp_path):  # noqa: F81
     assert values['port_state'] == 'waiting for port'
 
 
-def test_injected_faults_show_in_the_diagnostics_counters(graph, tmp_path):  # noqa: F811
-    process, path, stats_path, sent_log = start_board(
+def test_injected_faults_show_in_the_diagnostics_counters(graph, boards,  # noqa: F811
+                                                          tmp_path):
+    process, path, stats_path, sent_log = boards(
         tmp_path, '--duration', '5', '--seed', '11', '--drop-frame-rate', '0.05',
         '--corrupt-byte-rate', '0.0005', '--garbage-burst-rate', '4',
         '--garbage-burst-bytes', '48')
@@ -120,28 +137,33 @@ def test_injected_faults_show_in_the_diagnostics_counters(graph, tmp_path):  # n
     assert int(values['resyncs']) >= 1 and int(values['discarded_bytes']) > 0
 
 
-def test_driver_process_resumes_after_an_unplug_and_stops_cleanly(tmp_path):
+def test_driver_process_resumes_after_an_unplug_and_stops_cleanly(boards, tmp_path):
     link = tmp_path / 'board'
-    process, _, stats_path, _ = start_board(
-        tmp_path, '--duration', '6', '--link', str(link), '--unplug-at-s', '2',
-        '--unplug-for-s', '1')
     ros = RosGraph()
+    driver = None
     try:
         collector = ros.collector()
-        env = dict(os.environ)
+        # The driver starts first, without a board: it waits for the port.
         driver = subprocess.Popen(
             [sys.executable, '-m', 'lateral_line_estimator.nodes.serial_driver', '--ros-args',
              '-r', f'__ns:={ros.namespace}', '-p', f'port:={link}',
-             '-p', 'reconnect_period_s:=0.2', '-p', 'diagnostics_period_s:=0.25'], env=env)
-        assert wait_for(lambda: collector.link_values().get('port_state') == 'open', 15)
-        assert wait_for(lambda: collector.link_values().get('port_state') != 'open', 10)
+             '-p', 'reconnect_period_s:=0.2', '-p', 'diagnostics_period_s:=0.25'])
+        assert wait_for(lambda: collector.link_values().get('port_state') == 'waiting for port',
+                        20)
+        process, _, stats_path, _ = boards(
+            tmp_path, '--duration', '6', '--link', str(link), '--unplug-at-s', '2',
+            '--unplug-for-s', '1')
+        assert wait_for(lambda: collector.link_values().get('port_state') == 'open')
+        assert wait_for(lambda: collector.link_values().get('port_state') != 'open')
         before = len(collector.pressure['p0'])
-        assert before > 0
-        assert wait_for(lambda: collector.link_values().get('reconnects') == '1', 10)
-        assert wait_for(lambda: len(collector.pressure['p0']) > before + 50, 10)
+        assert before > 50
+        assert wait_for(lambda: collector.link_values().get('reconnects') == '1')
+        assert wait_for(lambda: len(collector.pressure['p0']) > before + 50)
         stats = finish(process, stats_path)
         assert stats['unplugs'] == 1
         driver.send_signal(signal.SIGTERM)
         assert driver.wait(timeout=10) == 0
     finally:
+        if driver is not None and driver.poll() is None:
+            driver.kill()
         ros.close()

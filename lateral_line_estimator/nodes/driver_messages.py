@@ -14,45 +14,58 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 PRESSURE_ARRAY_LABEL = ','.join(SENSORS)
 
 
-def sensor_frame_ids(prefix):
-    """Return the nine pressure frame ids: ``prefix`` + topic leaf (e.g. ``ll/p0``)."""
-    return tuple(prefix + leaf for leaf in SENSOR_TOPICS)
+class DriverMessages:
+    """
+    Fill the driver's messages for one frame at a time.
 
+    The messages are built once and refilled for every frame (building a message costs
+    several times more than filling one, at 200 Hz that matters), so publish or copy
+    them before the next call. Pressure frame ids are ``frame_id_prefix`` + the topic
+    leaf (``lateral_line/p0`` ...).
+    """
 
-def fluid_pressure_messages(readings, stamp, frame_ids):
-    """Return [(sensor index, FluidPressure)] for the valid sensors of one frame, Pa."""
-    messages = []
-    for index in range(len(SENSORS)):
-        if readings.pressure_valid[index]:
-            message = FluidPressure(fluid_pressure=float(readings.pressure_pa[index]),
-                                    variance=float(readings.pressure_variance_pa2[index]))
-            message.header.stamp = stamp
-            message.header.frame_id = frame_ids[index]
-            messages.append((index, message))
-    return messages
+    def __init__(self, frame_id_prefix='lateral_line/', imu_frame_id='lateral_line/imu'):
+        self._pressures = []
+        for leaf in SENSOR_TOPICS:
+            message = FluidPressure()
+            message.header.frame_id = frame_id_prefix + leaf
+            self._pressures.append(message)
+        self._array = Float64MultiArray()
+        self._array.layout.dim = [MultiArrayDimension(
+            label=PRESSURE_ARRAY_LABEL, size=len(SENSORS), stride=len(SENSORS))]
+        self._imu = Imu()
+        self._imu.header.frame_id = imu_frame_id
+        # The board sends no orientation; -1 marks it unknown (sensor_msgs/Imu convention).
+        self._imu.orientation_covariance[0] = -1.0
 
+    def pressures(self, readings, stamp):
+        """Return [(sensor index, FluidPressure in Pa)] of the frame's valid sensors."""
+        pressures = readings.pressure_pa.tolist()
+        variances = readings.pressure_variance_pa2.tolist()
+        messages = []
+        for index, valid in enumerate(readings.pressure_valid.tolist()):
+            if valid:
+                message = self._pressures[index]
+                message.header.stamp = stamp
+                message.fluid_pressure = pressures[index]
+                message.variance = variances[index]
+                messages.append((index, message))
+        return messages
 
-def pressure_array_message(readings):
-    """Return the Float64MultiArray of the nine pressures (Pa), or None if any is invalid."""
-    if not readings.all_valid:
-        return None
-    message = Float64MultiArray(data=readings.pressure_pa.tolist())
-    message.layout.dim = [MultiArrayDimension(label=PRESSURE_ARRAY_LABEL, size=len(SENSORS),
-                                              stride=len(SENSORS))]
-    return message
+    def pressure_array(self, readings):
+        """Return the Float64MultiArray of the nine pressures (Pa), or None if any is invalid."""
+        if not readings.all_valid:
+            return None
+        self._array.data = readings.pressure_pa.tolist()
+        return self._array
 
-
-def imu_message(readings, stamp, frame_id):
-    """Return the Imu message (m/s^2, rad/s, no orientation), or None if the IMU is invalid."""
-    if not readings.imu_valid:
-        return None
-    message = Imu()
-    message.header.stamp = stamp
-    message.header.frame_id = frame_id
-    # The board sends no orientation; -1 marks it unknown (sensor_msgs/Imu convention).
-    message.orientation_covariance[0] = -1.0
-    (message.linear_acceleration.x, message.linear_acceleration.y,
-     message.linear_acceleration.z) = readings.accel_mps2.tolist()
-    (message.angular_velocity.x, message.angular_velocity.y,
-     message.angular_velocity.z) = readings.gyro_radps.tolist()
-    return message
+    def imu(self, readings, stamp):
+        """Return the Imu message (m/s^2, rad/s, no orientation), or None if it is invalid."""
+        if not readings.imu_valid:
+            return None
+        message = self._imu
+        message.header.stamp = stamp
+        accel, gyro = message.linear_acceleration, message.angular_velocity
+        accel.x, accel.y, accel.z = readings.accel_mps2.tolist()
+        gyro.x, gyro.y, gyro.z = readings.gyro_radps.tolist()
+        return message

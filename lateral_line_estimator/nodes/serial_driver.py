@@ -16,9 +16,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array
-from lateral_line_estimator.nodes.driver_messages import (fluid_pressure_messages, imu_message,
-                                                          pressure_array_message,
-                                                          sensor_frame_ids)
+from lateral_line_estimator.nodes.driver_messages import DriverMessages
 from lateral_line_estimator.readings import DEFAULT_PRESSURE_VARIANCE_PA2
 from lateral_line_estimator.serial_link import LinkSettings, PORT_OPEN, SerialLink
 from rcl_interfaces.msg import ParameterDescriptor
@@ -68,8 +66,7 @@ class SerialDriverNode(Node):
             max_clock_drift_ppm=value['max_clock_drift_ppm'],
             pressure_variance_pa2=tuple(value['pressure_variance_pa2']),
             stuck_frames=value['stuck_frames'])
-        self._frame_ids = sensor_frame_ids(value['frame_id_prefix'])
-        self._imu_frame_id = value['imu_frame_id']
+        self._messages = DriverMessages(value['frame_id_prefix'], value['imu_frame_id'])
         self._pressure_publishers = [
             self.create_publisher(FluidPressure, f'pressure/{leaf}', qos_profile_sensor_data)
             for leaf in SENSOR_TOPICS]
@@ -100,12 +97,12 @@ class SerialDriverNode(Node):
         if not self.context.ok():
             return
         stamp = rclpy.time.Time(nanoseconds=stamp_ns).to_msg()
-        for index, message in fluid_pressure_messages(readings, stamp, self._frame_ids):
+        for index, message in self._messages.pressures(readings, stamp):
             self._pressure_publishers[index].publish(message)
-        array = pressure_array_message(readings)
+        array = self._messages.pressure_array(readings)
         if array is not None:
             self._array_publisher.publish(array)
-        imu = imu_message(readings, stamp, self._imu_frame_id)
+        imu = self._messages.imu(readings, stamp)
         if imu is not None:
             self._imu_publisher.publish(imu)
 
