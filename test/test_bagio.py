@@ -23,8 +23,8 @@ def header(stamp_ns, frame_id=''):
 
 
 def pressure(stamp_ns, value):
-    return TYPES['sensor_msgs/msg/FluidPressure'](header=header(stamp_ns), fluid_pressure=value,
-                                                 variance=1.44)
+    fluid_pressure = TYPES['sensor_msgs/msg/FluidPressure']
+    return fluid_pressure(header=header(stamp_ns), fluid_pressure=value, variance=1.44)
 
 
 def imu(stamp_ns, accel, gyro):
