@@ -13,7 +13,7 @@ the sample: docs/bags.md describes topics, stamps and ground truth.
 
 The driver's message builders use the ROS message classes; this module builds the same
 messages with the ``rosbags`` typestore so that recording needs no ROS installation
-(test_record_command.py proves both serialise to identical bytes).
+(test_record_command.py proves the bag holds the messages the driver builds).
 """
 
 from dataclasses import dataclass, field
