@@ -45,7 +45,7 @@ def decoded(path, kind):
 
 @pytest.fixture(scope='module')
 def steady(tmp_path_factory):
-    """A 6 s session: 2 s of still water, then yaw 0.35 rad and f 0.6 Hz."""
+    """Record a 6 s session: 2 s of still water, then yaw 0.35 rad and f 0.6 Hz."""
     path = tmp_path_factory.mktemp('record') / 'steady'
     code = cli.main(['record', '--out', str(path), '--state', 'alpha=0.35', '--state', 'f=0.6',
                      '--lead-in-s', '2', '--duration', '6', '--seed', '4', '--json'])
