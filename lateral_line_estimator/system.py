@@ -187,21 +187,32 @@ class FollowerStack:
                 self._start('estimator', node_command(
                     'estimator', self.namespace, self.params_file, self.estimator_parameters)))
 
-    def start_board(self, options, command=None, timeout_s=10.0):
+    def start_board(self, options, command=None, wait_s=10.0):
         """
         Start the board with ``options`` (``virtual_stm32`` arguments) on the stack's link.
 
         ``command`` replaces the ``virtual_stm32`` script (the benchmark's timed board).
-        Return the child once its pseudo-terminal exists (the first line it prints).
+        With ``wait_s`` > 0, return once its pseudo-terminal exists (the first line it
+        prints); with 0 at once, and :meth:`board_started` tells.
         """
         command = list(command or [console_script('virtual_stm32')])
         board = self._start('board', [*command, '--link', str(self.link), *options])
-        deadline = time.monotonic() + timeout_s
-        while not board.log_text().strip():
-            if not board.running() or time.monotonic() > deadline:
-                raise RuntimeError(f'virtual_stm32 did not start: {board.log_text()[-2000:]}')
+        deadline = time.monotonic() + wait_s
+        while wait_s > 0 and not self.board_started():
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'virtual_stm32 did not start in {wait_s:g} s: '
+                                   f'{board.log_text()[-2000:]}')
             time.sleep(0.01)
         return board
+
+    def board_started(self):
+        """Return True once the board has printed its pseudo-terminal; raise if it died."""
+        board = self.children['board']
+        if board.log_text().strip():
+            return True
+        if not board.running():
+            raise RuntimeError(f'virtual_stm32 exited: {board.log_text()[-2000:]}')
+        return False
 
     def failed(self):
         """Return {name: log tail} of the children that exited although not stopped."""
