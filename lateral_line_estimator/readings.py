@@ -8,6 +8,7 @@ never published as a number.
 """
 
 from dataclasses import dataclass
+import math
 
 from lateral_line_estimator.layout import SENSORS
 from lateral_line_estimator.protocol import IMU_INVALID_BIT
@@ -107,5 +108,5 @@ def readings_from_frame(frame, variance_pa2=DEFAULT_PRESSURE_VARIANCE_PA2,
         out_of_range=out_of_range, stuck=stuck, pressure_variance_pa2=variance,
         temperature_c=np.array(frame.temperature_c, dtype=float),
         accel_mps2=accel, gyro_radps=gyro,
-        imu_valid=bool(not frame.status & IMU_INVALID_BIT
-                       and np.isfinite(accel).all() and np.isfinite(gyro).all()))
+        imu_valid=not frame.status & IMU_INVALID_BIT and all(
+            map(math.isfinite, (*frame.accel_mps2, *frame.gyro_radps))))

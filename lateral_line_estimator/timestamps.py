@@ -10,7 +10,7 @@ offset. The smoother keeps a running minimum of ``offset``: each frame's stamp i
 the smallest latency seen, which removes the jitter. Crystals drift (tens of ppm), so
 the minimum is allowed to rise by ``max_drift_ppm`` of the elapsed MCU time per frame;
 if the MCU clock runs slower than the host's, the estimate follows. Stamps never lie
-in the future of the receive time, and they strictly increase.
+ahead of the receive time (but for the 1 ns steps that keep them strictly increasing).
 
 The MCU time is a u32 count of microseconds that wraps every 71.6 minutes; it is
 unwrapped here. A backward jump (board reset), or stamps lagging the receive time by
