@@ -106,6 +106,17 @@ def test_config_override_and_conflicting_directory(tmp_path, capsys):
     assert 'seed' in capsys.readouterr().err
 
 
+@pytest.mark.parametrize('options, message', [
+    (['--experiment', 'joint', '--joint-recordings', '0'], 'joint-recordings'),
+    (['--experiment', 'd', '--recordings', '0'], 'recordings'),
+    (['--experiment', 'd', '--warmup-s', '0.02'], 'smoothing window'),
+])
+def test_bad_options_fail_with_a_message(tmp_path, capsys, options, message):
+    assert simulate(tmp_path, *options) == 1
+    assert message in capsys.readouterr().err
+    assert not list(tmp_path.glob('*.csv'))
+
+
 def test_help_explains_every_option_with_units():
     parser = build_parser()
     subparsers = next(action for action in parser._actions if action.dest == 'command')

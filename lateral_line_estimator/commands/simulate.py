@@ -107,6 +107,8 @@ def run(args):
                              warmup_s=args.warmup_s, seed=args.seed)
     config = SimConfig.from_yaml(args.config) if args.config else SimConfig()
     if args.experiment == JOINT_EXPERIMENT:
+        if args.joint_recordings < 1:
+            raise ValueError(f'--joint-recordings must be at least 1, got {args.joint_recordings}')
         plan = {JOINT_EXPERIMENT: joint_jobs(args.joint_recordings, protocol)}
     else:
         names = STATES if args.experiment == 'all' else (args.experiment,)
