@@ -147,7 +147,7 @@ class FlumeSimulator:
         heights = points[:, 2]
 
         if count:
-            self._wake.advance_to(times[-1], state, flow_on, pose)
+            self._wake.advance_to(times[-1], state, flow_on)
         white = self._noise.white(count)
         drift = self._noise.drift(count)
         turbulence = self._noise.turbulence(count)

@@ -88,13 +88,12 @@ class VortexStreet:
                 self._anchor_time = self._shed_until
             self._frequency = frequency_hz
 
-    def advance_to(self, end_time_s, state, flow_on, body):
+    def advance_to(self, end_time_s, state, flow_on):
         """
         Shed the vortices of the stroke extremes up to ``end_time_s`` (s) and drop old ones.
 
         With the flow off the fin is stopped: nothing is shed and the wake is cleared.
-        ``body`` (a :class:`~lateral_line_estimator.sim.body.BodyPose`) is where the
-        vortices are going; vortices past ``wake_length_m`` are dropped.
+        Vortices past ``wake_length_m`` downstream are dropped.
         """
         self._set_frequency(float(state.f))
         start = self._shed_until
