@@ -10,7 +10,7 @@ from pathlib import Path
 
 from lateral_line_estimator.bundle import write_bundle
 from lateral_line_estimator.features import DEFAULT_WINDOW_S, FEATURE_SETS, FeatureSpec
-from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.layout import SENSORS, STATES
 from lateral_line_estimator.training import (dataset_info, ForestLimits, pretreatment_of,
                                              state_file, train_state_model)
 from tqdm import tqdm
@@ -55,8 +55,8 @@ def register(subparsers):
                         help='analysis.json of `lateral-line analyze`: the M_r sensors of '
                              'each state in rank order')
     parser.add_argument('--sensors', action='append', default=[], metavar='STATE=S1,S2,...',
-                        help='sensors of one state in rank order (overrides --analysis; '
-                             'repeatable)')
+                        help='sensors of one state in rank order, or "all" for the nine '
+                             '(overrides --analysis; repeatable)')
     parser.add_argument('--feature-set', action='append', default=[],
                         metavar='SET|STATE=SET',
                         help=f'feature set {FEATURE_SETS} of every state, or of one state; '
@@ -95,7 +95,7 @@ def sensor_selection(analysis_path, overrides, feature_sets):
                         'm_r': selection.m_r, 'rule': selection.rule})
     for text in overrides:
         state, names = _state_option(text, '--sensors')
-        sensors = tuple(name.strip() for name in names.split(','))
+        sensors = SENSORS if names == 'all' else tuple(name.strip() for name in names.split(','))
         chosen[state] = (sensors, {'source': 'given', 'm_r': len(sensors)})
     missing = [state for state in feature_sets if state not in chosen]
     if missing:
