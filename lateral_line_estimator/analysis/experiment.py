@@ -113,6 +113,9 @@ def experiments_from_dataset(dataset, source=''):
     A study file (``values`` of shape (n,)) gives one experiment named after its state;
     a joint-protocol file (``values`` (n, 7)) one ``joint:<state>`` experiment per state.
     """
+    if 'rate_hz' not in (dataset.metadata or {}):
+        raise ValueError(f'{source or dataset.path}: the dataset directory has no '
+                         'pretreatment.json with rate_hz (see docs/analysis.md)')
     values = np.asarray(dataset.values)
     names = list(dict.fromkeys(str(name) for name in np.atleast_1d(dataset.states)))
     if values.ndim == 1:

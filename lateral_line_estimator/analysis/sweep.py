@@ -31,7 +31,7 @@ class SweepSettings:
     subsample, ``seed`` every random choice, ``methods`` the methods swept.
     """
 
-    n_trees: int = 100
+    n_trees: int = 50
     n_splits: int = 5
     svr_max_samples: int = 3000
     seed: int = 0

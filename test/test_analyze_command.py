@@ -1,0 +1,51 @@
+"""``lateral-line analyze`` end to end on small dataset files, through the real CLI."""
+
+import json
+
+from lateral_line_estimator.analysis import load_selection
+from lateral_line_estimator.cli import main
+import pytest
+from test_analysis_runner import write_synthetic_study
+
+FAST = ['--quick', '--methods', 'RF', 'REG', '--no-progress']
+
+
+@pytest.fixture(scope='module')
+def report(tmp_path_factory):
+    data = tmp_path_factory.mktemp('data')
+    for state in ('f', 'beta'):
+        write_synthetic_study(data, state, samples=15)
+    out = tmp_path_factory.mktemp('report')
+    return data, out, main(['analyze', '--data', str(data), '--out', str(out), *FAST])
+
+
+def test_analyze_writes_the_report_of_every_file_present(report, capsys):
+    _, out, code = report
+    assert code == 0
+    data = json.loads((out / 'analysis.json').read_text())
+    assert list(data['experiments']) == ['f', 'beta']  # layout.STATES order
+    assert data['settings']['sweep']['n_trees'] == 10 and data['settings']['final_trees'] == 20
+    assert data['data']['simulated'] is True and data['wall_time_s'] > 0
+    for name in ('f', 'beta'):
+        for kind in ('sweep', 'estimated', 'importance', 'oob'):
+            assert (out / f'{kind}_{name}_sample.png').stat().st_size > 1000
+    assert set(load_selection(out / 'analysis.json')) == {'f', 'beta'}
+    assert '## beta (`sample`)' in (out / 'report.md').read_text()
+
+
+def test_experiments_option_selects_and_missing_files_fail(report, tmp_path, capsys):
+    data, _, _ = report
+    assert main(['analyze', '--data', str(data), '--out', str(tmp_path), '--experiments',
+                 'beta', *FAST]) == 0
+    assert 'beta: C' in capsys.readouterr().out
+    assert list(json.loads((tmp_path / 'analysis.json').read_text())['experiments']) == ['beta']
+    assert main(['analyze', '--data', str(data), '--out', str(tmp_path), '--experiments',
+                 'alpha', *FAST]) == 1
+    assert 'alpha.csv' in capsys.readouterr().err
+
+
+def test_rf_is_required(report, tmp_path, capsys):
+    data, _, _ = report
+    assert main(['analyze', '--data', str(data), '--out', str(tmp_path), '--methods', 'REG',
+                 '--quick', '--no-progress']) == 1
+    assert 'must include RF' in capsys.readouterr().err
