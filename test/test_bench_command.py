@@ -41,7 +41,7 @@ def test_aggregation_study_reports_every_variant(bundle_dir, capsys):
     assert ('none', 1) in variants and ('median', 25) in variants and ('mean', 100) in variants
     assert {row['state'] for row in rows} == {'f', 'alpha'}
     for row in rows:
-        assert row['mae'] >= 0 and row['delay_s'] >= 0
+        assert row['mae'] >= 0 and (row['delay_s'] is None or row['delay_s'] >= 0)
 
 
 def test_a_missing_bundle_is_an_error(tmp_path, capsys):

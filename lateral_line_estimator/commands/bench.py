@@ -167,25 +167,29 @@ def aggregation_study(models_dir, seed=0, seconds=20.0):
     Return rows {state, aggregation, samples, mae, delay_s} on simulated recordings.
 
     ``mae`` (state unit) over held values at the grid's quartiles, after the warm-up;
-    ``delay_s`` the time after a step between the first and third quartile until the
-    estimate is within a quarter of the step of the new value and stays there.
+    ``delay_s`` how long after a step from the first to the third quartile the estimate
+    takes to cross, for good, the middle between the per-sample estimates' levels before
+    and after the step (so it measures the lag, also for a state estimated with a bias);
+    inf if it never does, None if there is no valid estimate before or after the step.
+    Seeds start at ``seed + 1000``, away from the dataset recordings'.
     """
     bundle = load_bundle(models_dir)
     rate_hz = bundle.pretreatment.rate_hz
+    seed += 1000
     variants = [('none', 1)] + [(method, k) for method in ('median', 'mean')
                                 for k in STUDY_WINDOWS]
     errors = {(state, *variant): [] for state in bundle.models for variant in variants}
     delays = {}
+    skip = _warmup_frames(bundle)
     for state in bundle.models:
         low, middle, high = _state_values(state)
         for index, value in enumerate((low, middle, high)):
             frames, recording = _stream(bundle, seconds, NOMINAL.replace(**{state: value}),
                                         seed=seed + index)
             per_sample = _per_sample_predictions(bundle, state, frames)
-            skip = _warmup_frames(bundle)
+            truth = recording.state[skip:, STATES.index(state)]
             for variant in variants:
                 estimates = _aggregate(per_sample, *variant)[skip:]
-                truth = recording.state[skip:, STATES.index(state)]
                 ok = np.isfinite(estimates)
                 errors[(state, *variant)].append(np.abs(estimates[ok] - truth[ok]))
         lead_s = bundle.pretreatment.tare_samples / rate_hz
@@ -196,11 +200,20 @@ def aggregation_study(models_dir, seed=0, seconds=20.0):
         per_sample = _per_sample_predictions(bundle, state,
                                              simulated_frames(recording, rate_hz))
         step = int(round((lead_s + seconds / 2) * rate_hz))
+        settle = int(round(min(2.0, seconds / 4) * rate_hz))
+        before, after = per_sample[step - settle:step, 0], per_sample[-settle:, 0]
+        if not (np.isfinite(before).any() and np.isfinite(after).any()):
+            # No valid estimate on one side of the step (e.g. flagged out of range).
+            delays.update({(state, *variant): None for variant in variants})
+            continue
+        level_before, level_after = np.nanmedian(before), np.nanmedian(after)
+        middle_level = (level_before + level_after) / 2
+        rising = level_after > level_before
         for variant in variants:
             after = _aggregate(per_sample, *variant)[step:]
-            inside = np.abs(after - high) <= abs(high - low) / 4
-            outside = np.flatnonzero(~inside)
-            settled = 0 if outside.size == 0 else outside[-1] + 1
+            crossed = after > middle_level if rising else after < middle_level
+            stays = np.flatnonzero(~crossed)
+            settled = 0 if stays.size == 0 else stays[-1] + 1
             delays[(state, *variant)] = settled / rate_hz if settled < len(after) else math.inf
     return [{'state': state, 'aggregation': method, 'samples': k,
              'mae': float(np.concatenate(errors[(state, method, k)]).mean()),
@@ -231,12 +244,13 @@ def _aggregate(per_sample, method, samples):
 
 
 def _print_study(rows):
-    print('| state | aggregation | K | MAE | delay after a step (s) |')
+    print('| state | aggregation | K | MAE | delay after a step, s |')
     print('|---|---|---|---|---|')
     for row in rows:
         spec = STATE_SPECS[row['state']]
         print(f"| {row['state']} | {row['aggregation']} | {row['samples']} | "
-              f"{spec.to_report(row['mae']):.3g} {spec.report_unit} | {row['delay_s']:.2f} |")
+              f"{spec.to_report(row['mae']):.3g} {spec.report_unit} | "
+              f"{'n/a' if row['delay_s'] is None else format(row['delay_s'], '.2f')} |")
 
 
 def run(args):
