@@ -1,0 +1,300 @@
+"""
+The whole stack's speed and memory: board bytes out -> estimate in, per frame.
+
+    .venv/bin/python benchmarks/system.py                       # 50, 100, 200 Hz, 60 s each
+    .venv/bin/python benchmarks/system.py --rates 100 --seconds 20
+    .venv/bin/python benchmarks/system.py --rates --minutes 60  # soak only: RSS growth
+    .venv/bin/python benchmarks/system.py --json results.json
+
+For each rate a fresh follower runs as processes, started the demo's way
+(``lateral_line_estimator.system``): virtual_stm32 on a pseudo-terminal ->
+serial_driver -> estimator with config/params.yaml and the model bundle, and this
+process subscribes to the estimator's ``relative_pose``.
+
+Latency is measured from the moment a frame's bytes have been written to the
+pseudo-terminal to the moment its estimate reaches this process's subscription. The
+board is the real ``virtual_stm32`` run here with its terminal's ``write`` timed
+(``timed-board`` mode, system clock): it logs every frame's sequence number and send
+time. An estimate carries its frame's stamp, which the driver derives from the board's
+MCU clock (``mcu_time + the smallest latency seen``), so ``round((stamp - board start) /
+period)`` is the frame's index whatever the delivery jitter. Frames dropped are frames
+the board sent in the measuring window whose estimate never arrived. CPU per node is
+user + system time (psutil) over the window, as a share of one core; RSS is sampled
+every second, and the soak (``--minutes N`` at ``--soak-rate-hz``) fits a line to the
+RSS after its first minute to give the growth per hour.
+
+Goals on this machine: no dropped frames at 100 Hz, p99 latency under 10 ms at 100 Hz,
+RSS growth under 5 MB per hour. The bundle is trained at 50 Hz: at other rates the
+estimates are wrong but cost the same work per frame, which is what is measured here.
+"""
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import sys
+import tempfile
+import time
+import uuid
+
+import numpy as np
+import psutil
+
+#: Nodes whose CPU and memory are reported, and the board for reference.
+PROCESSES = ('serial_driver', 'estimator', 'board')
+GOAL_RATE_HZ = 100.0
+GOAL_P99_MS = 10.0
+GOAL_GROWTH_MB_PER_H = 5.0
+#: Seconds after the first estimate before measuring (discovery, tare, caches).
+WARMUP_S = 5.0
+#: Seconds at the end of a window whose frames may still be in flight.
+IN_FLIGHT_S = 1.0
+
+
+def timed_board(send_log, board_argv):
+    """
+    Run ``virtual_stm32`` with each frame's send time logged to ``send_log`` (.npy).
+
+    The board's pseudo-terminal class is replaced by a subclass whose ``write`` notes the
+    system time once a whole frame has been written; nothing else changes. The log is
+    written when the board exits (SIGINT or ``--duration``): rows (seq, send ns).
+    """
+    from lateral_line_estimator import virtual_board
+    from lateral_line_estimator.protocol import make_parser
+
+    sends = []
+
+    class TimedTerminal(virtual_board.PseudoTerminal):
+        def __init__(self, link=None):
+            super().__init__(link)
+            self._parser = make_parser()
+
+        def write(self, data):
+            written = super().write(data)
+            sent_ns = time.time_ns()
+            if written == len(data):
+                sends.extend((frame.seq, sent_ns) for frame in self._parser.feed(data))
+            return written
+
+    virtual_board.PseudoTerminal = TimedTerminal
+    try:
+        return virtual_board.main(board_argv)
+    finally:
+        np.save(send_log, np.array(sends, dtype=np.int64).reshape(-1, 2))
+
+
+def unwrap_seq(seq):
+    """Return frame indices from u16 sequence numbers (board count from 0, in order)."""
+    seq = np.asarray(seq, dtype=np.int64)
+    if len(seq) == 0:
+        return seq
+    steps = np.diff(seq) % 65536
+    return seq[0] + np.concatenate(([0], np.cumsum(steps)))
+
+
+def frame_figures(sends, poses, rate_hz, start_ns, end_ns):
+    """
+    Return the frame counts and latencies (ms) of the frames sent in [start_ns, end_ns).
+
+    ``sends`` rows (seq, send ns) from the board, ``poses`` rows (receive ns, stamp ns)
+    of the estimates.
+    """
+    index = unwrap_seq(sends[:, 0])
+    sent_ns = sends[:, 1]
+    period_ns = 1e9 / rate_hz
+    # The board sends frame k at start + k periods, or later when it falls behind; the
+    # driver stamps it start + k periods + its smallest latency.
+    board_start_ns = np.min(sent_ns - index * period_ns)
+    pose_index = np.rint((poses[:, 1] - board_start_ns) / period_ns).astype(np.int64)
+    in_window = (sent_ns >= start_ns) & (sent_ns < end_ns)
+    window = index[in_window]
+    received = np.isin(window, pose_index)
+    position = np.clip(np.searchsorted(index, pose_index), 0, len(index) - 1)
+    matched = (index[position] == pose_index) & in_window[position]
+    latency_ms = (poses[matched, 0] - sent_ns[position[matched]]) * 1e-6
+    return {
+        'frames_sent': int(len(window)),
+        'frames_received': int(received.sum()),
+        'frames_dropped': int((~received).sum()),
+        'latency_median_ms': float(np.median(latency_ms)) if len(latency_ms) else math.nan,
+        'latency_p99_ms': float(np.percentile(latency_ms, 99)) if len(latency_ms) else math.nan,
+        'latency_max_ms': float(np.max(latency_ms)) if len(latency_ms) else math.nan,
+    }
+
+
+def sample_processes(stack):
+    """Return {name: psutil.Process} of the stack's children."""
+    return {name: psutil.Process(stack.children[name].pid) for name in PROCESSES}
+
+
+def cpu_seconds(processes):
+    """Return {name: user + system CPU s} of each process."""
+    return {name: sum(process.cpu_times()[:2]) for name, process in processes.items()}
+
+
+def rss_mb(processes):
+    """Return {name: resident set size MB} of each process."""
+    return {name: process.memory_info().rss / 1e6 for name, process in processes.items()}
+
+
+def growth_mb_per_h(times_s, rss):
+    """Return the slope of a line fitted to RSS (MB) over time (s), in MB per hour."""
+    if len(times_s) < 3:
+        return math.nan
+    return float(np.polyfit(times_s, rss, 1)[0] * 3600.0)
+
+
+def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0):
+    """Run one follower at ``rate_hz`` for ``seconds`` of measurement; return its figures."""
+    from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
+    from lateral_line_estimator.system import FollowerStack
+
+    namespace = f'/bench_{uuid.uuid4().hex[:8]}'
+    poses = []
+    stack = FollowerStack(namespace, work_dir, domain_id, models_dir)
+    monitor = EstimateMonitor([namespace],
+                              on_pose=lambda _, receive, stamp: poses.append((receive, stamp)))
+    send_log = Path(work_dir) / 'sends.npy'
+    rss_times, rss_rows = [], []
+    try:
+        stack.start_nodes()
+        deadline = time.monotonic() + 60.0
+        while not monitor.connected(namespace):
+            if stack.failed() or time.monotonic() > deadline:
+                raise RuntimeError(f'the nodes did not come up: {stack.failed()}')
+            time.sleep(0.05)
+        stack.start_board(['--state', 'alpha=0.35', '--rate-hz', str(rate_hz),
+                           '--lead-in-s', '3'],
+                          command=[sys.executable, __file__, 'timed-board', str(send_log)])
+        processes = sample_processes(stack)
+        while not poses:
+            if stack.failed() or time.monotonic() > deadline:
+                raise RuntimeError(f'no estimates arrived: {stack.failed()}')
+            time.sleep(0.05)
+        time.sleep(WARMUP_S)
+        start_ns, start = time.time_ns(), time.monotonic()
+        cpu_before = cpu_seconds(processes)
+        while time.monotonic() - start < seconds:
+            rss_times.append(time.monotonic() - start)
+            rss_rows.append(rss_mb(processes))
+            if stack.failed():
+                raise RuntimeError(f'a child exited: {stack.failed()}')
+            time.sleep(1.0)
+        elapsed = time.monotonic() - start
+        end_ns = time.time_ns()
+        cpu_after = cpu_seconds(processes)
+    finally:
+        stack.stop()
+        monitor.close()
+    poses = np.array(poses, dtype=np.int64).reshape(-1, 2)
+    figures = frame_figures(np.load(send_log), poses, rate_hz, start_ns,
+                            end_ns - int(IN_FLIGHT_S * 1e9))
+    keep = np.array(rss_times) >= soak_skip_s
+    rss = {name: np.array([row[name] for row in rss_rows]) for name in PROCESSES}
+    return {
+        'rate_hz': rate_hz,
+        'seconds': elapsed,
+        **figures,
+        'cpu_percent': {name: 100.0 * (cpu_after[name] - cpu_before[name]) / elapsed
+                        for name in PROCESSES},
+        'rss_mb': {name: float(values[-1]) for name, values in rss.items()},
+        'rss_growth_mb_per_h': {name: growth_mb_per_h(np.array(rss_times)[keep],
+                                                      values[keep])
+                                for name, values in rss.items()},
+    }
+
+
+def print_table(results):
+    """Print one row per rate: frames, latency, CPU and RSS per node."""
+    print(f"{'rate Hz':>8}{'sent':>8}{'dropped':>9}{'lat med ms':>12}{'lat p99 ms':>12}"
+          f"{'lat max ms':>12}{'CPU drv %':>11}{'CPU est %':>11}{'CPU board %':>13}"
+          f"{'RSS drv MB':>12}{'RSS est MB':>12}")
+    for row in results:
+        cpu, rss = row['cpu_percent'], row['rss_mb']
+        print(f"{row['rate_hz']:8g}{row['frames_sent']:8d}{row['frames_dropped']:9d}"
+              f"{row['latency_median_ms']:12.2f}{row['latency_p99_ms']:12.2f}"
+              f"{row['latency_max_ms']:12.2f}{cpu['serial_driver']:11.1f}"
+              f"{cpu['estimator']:11.1f}{cpu['board']:13.1f}"
+              f"{rss['serial_driver']:12.1f}{rss['estimator']:12.1f}")
+
+
+def goal_lines(results, soak):
+    """Return the goal checks as text lines (PASS/FAIL)."""
+    lines = []
+    at_goal = [row for row in results if row['rate_hz'] == GOAL_RATE_HZ]
+    for row in at_goal:
+        lines.append(f"{'PASS' if row['frames_dropped'] == 0 else 'FAIL'}: "
+                     f"{row['frames_dropped']} frames dropped at {GOAL_RATE_HZ:g} Hz (goal 0)")
+        lines.append(f"{'PASS' if row['latency_p99_ms'] < GOAL_P99_MS else 'FAIL'}: "
+                     f"p99 latency {row['latency_p99_ms']:.2f} ms at {GOAL_RATE_HZ:g} Hz "
+                     f'(goal < {GOAL_P99_MS:g} ms)')
+    if soak is not None:
+        for name in ('serial_driver', 'estimator'):
+            growth = soak['rss_growth_mb_per_h'][name]
+            lines.append(f"{'PASS' if growth < GOAL_GROWTH_MB_PER_H else 'FAIL'}: {name} RSS "
+                         f"growth {growth:+.2f} MB/h over a {soak['seconds'] / 60:.0f} min soak "
+                         f"at {soak['rate_hz']:g} Hz (goal < {GOAL_GROWTH_MB_PER_H:g} MB/h)")
+    return lines
+
+
+def build_parser():
+    """Return the benchmark's argument parser."""
+    from lateral_line_estimator.system import default_models_dir
+
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip(),
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument('--rates', type=float, nargs='*', default=[50.0, 100.0, 200.0],
+                        help='frame rates, Hz (none: soak only)')
+    parser.add_argument('--seconds', type=float, default=60.0,
+                        help='measuring window per rate, s')
+    parser.add_argument('--minutes', type=float, default=0.0,
+                        help='soak run length, min (0: no soak)')
+    parser.add_argument('--soak-rate-hz', type=float, default=GOAL_RATE_HZ,
+                        help='frame rate of the soak, Hz')
+    parser.add_argument('--models', type=Path, default=default_models_dir(),
+                        help='model bundle the estimator loads')
+    parser.add_argument('--domain-id', type=int,
+                        default=int(os.environ.get('ROS_DOMAIN_ID', '42')),
+                        help='ROS_DOMAIN_ID (discovery stays on this host)')
+    parser.add_argument('--json', type=Path, help='also write the figures to this file')
+    return parser
+
+
+def main(argv=None):
+    """Run the benchmark; return 0."""
+    args = build_parser().parse_args(argv)
+    from lateral_line_estimator.bundle import load_bundle
+    from lateral_line_estimator.system import ros_environment
+
+    bundle = load_bundle(args.models)
+    os.environ.update({key: value for key, value in ros_environment(args.domain_id).items()
+                       if key.startswith('ROS_')})
+    print(f'bundle {bundle.path}: {" ".join(bundle.models)}; {psutil.cpu_count()} CPUs; '
+          f'load average {os.getloadavg()[0]:.2f}', flush=True)
+    results, soak = [], None
+    with tempfile.TemporaryDirectory(prefix='lateral_line_bench_') as work_dir:
+        for rate_hz in args.rates:
+            print(f'{rate_hz:g} Hz for {args.seconds:g} s ...', flush=True)
+            results.append(run_rate(rate_hz, args.seconds, bundle.path, args.domain_id,
+                                    Path(work_dir) / f'rate_{rate_hz:g}'))
+        if args.minutes > 0:
+            print(f'soak: {args.soak_rate_hz:g} Hz for {args.minutes:g} min ...', flush=True)
+            soak = run_rate(args.soak_rate_hz, 60.0 * args.minutes, bundle.path,
+                            args.domain_id, Path(work_dir) / 'soak', soak_skip_s=60.0)
+    print_table(results + ([soak] if soak else []))
+    if soak is not None:
+        rss = soak['rss_growth_mb_per_h']
+        print('soak RSS growth (linear fit after the first minute): serial_driver '
+              f"{rss['serial_driver']:+.2f} MB/h, estimator {rss['estimator']:+.2f} MB/h")
+    for line in goal_lines(results, soak):
+        print(line)
+    if args.json is not None:
+        args.json.write_text(json.dumps({'rates': results, 'soak': soak}, indent=1) + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    if len(sys.argv) > 1 and sys.argv[1] == 'timed-board':
+        sys.exit(timed_board(sys.argv[2], sys.argv[3:]))
+    sys.exit(main())
