@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 from lateral_line_estimator import cli
 from lateral_line_estimator.bagio import BagReader, RECORDED_TOPICS, SENSOR_DATA_QOS
@@ -168,3 +169,30 @@ def test_bad_requests_fail_with_a_message(tmp_path, capsys, steady):
     assert 'NAME=VALUE' in capsys.readouterr().err
     assert not (tmp_path / 'a').exists() and not (tmp_path / 'b').exists()
     assert math.isclose(DEFAULT_START_TIME_NS * 1e-9, 1767225600.0)
+
+
+SHIPPED_BAGS = {'yaw_sweep': 1, 'amplitude_sweep': 2, 'joint_session': 3}
+BAGS = Path(__file__).resolve().parents[1] / 'bags'
+
+
+@pytest.mark.parametrize('name', SHIPPED_BAGS)
+def test_shipped_bags_are_what_their_documented_commands_make(tmp_path, capsys, name):
+    seed = SHIPPED_BAGS[name]
+    schedule = f'bags/schedules/{name}.yaml'
+    assert f'lateral-line record --schedule {schedule} --seed {seed} --out bags/{name}' in \
+        (BAGS / 'README.md').read_text()
+    # The first 8 s (the 6 s lead-in and 2 s of flow) are recorded again and compared.
+    record(capsys, tmp_path / name, '--schedule', str(BAGS.parent / schedule), '--seed',
+           str(seed), '--duration', '8')
+    _, fresh = read_all(tmp_path / name)
+    _, shipped = read_all(BAGS / name)
+    last = max(log_ns for _, _, log_ns, _ in fresh)
+    key = (lambda message: (message[2], message[0]))
+    assert sorted(fresh, key=key) == sorted((m for m in shipped if m[2] <= last), key=key)
+    flow = [m[2] for m in decoded(BAGS / name, 'flow_on')]
+    assert flow[:300] == [False] * 300 and all(flow[300:])
+
+
+def test_shipped_bags_stay_small():
+    size = sum(path.stat().st_size for path in BAGS.rglob('*') if path.is_file())
+    assert size < 20e6
