@@ -15,7 +15,7 @@ from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS
 from lateral_line_estimator.nodes.diagnostics import values_of
 from lateral_line_estimator.nodes.estimate_messages import (decode_relative_states,
                                                             UNOBSERVED_VARIANCE)
-from lateral_line_estimator.nodes.estimator_node import EstimatorNode
+from lateral_line_estimator.nodes.estimator_node import default_models_dir, EstimatorNode
 import numpy as np
 import pytest
 
@@ -217,3 +217,14 @@ def test_params_yaml_holds_every_parameter_with_its_default(graph, tmp_path_fact
             assert node.get_parameter(name).value == default, name
     assert node.estimator.states == ('f', 'alpha')
     assert node.estimator.aggregation == defaults['aggregation']
+
+
+def test_the_default_bundle_is_the_installed_one_else_the_source_tree(tmp_path, monkeypatch):
+    monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
+    source_models = Path(__file__).resolve().parents[1] / 'models'
+    assert default_models_dir() == str(source_models)
+    index = tmp_path / 'share' / 'ament_index' / 'resource_index' / 'packages'
+    index.mkdir(parents=True)
+    (index / 'lateral_line_estimator').write_text('')
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
+    assert default_models_dir() == str(tmp_path / 'share' / 'lateral_line_estimator' / 'models')

@@ -50,7 +50,7 @@ def default_models_dir():
                                              PackageNotFoundError)
     try:
         return str(Path(get_package_share_directory(PACKAGE)) / 'models')
-    except PackageNotFoundError:
+    except (PackageNotFoundError, OSError):  # OSError: no AMENT_PREFIX_PATH at all
         return str(Path(__file__).resolve().parents[2] / 'models')
 
 
