@@ -21,7 +21,7 @@ def figure_stem(experiment, feature_set):
 
 def _label(entry):
     """Return e.g. 'relative yaw alpha (deg)' for an experiment entry of analysis.json."""
-    return f'{entry["state"]} ({entry["report_unit"]})'
+    return f'{entry["description"]} {entry["state"]} ({entry["report_unit"]})'
 
 
 def sweep_figure(entry, feature_set, path):

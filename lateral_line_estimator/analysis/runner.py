@@ -80,6 +80,9 @@ class _Matrix:
     def __init__(self, experiment, sensors, feature_set, n_splits):
         X = experiment.features(sensors, feature_set)
         rows = ~np.isnan(X).any(axis=1)
+        if not rows.any():
+            raise ValueError(f'{experiment.name}: no complete {feature_set!r} feature rows; '
+                             'are the recordings shorter than the feature window?')
         self.X = X[rows]
         self.y = experiment.target[rows]
         self.levels = experiment.levels[rows]
@@ -122,7 +125,8 @@ def _run_tasks(tasks, n_jobs, progress, description):
 def _describe(experiment):
     """Return the experiment's header in analysis.json: what was analysed."""
     spec = STATE_SPECS[experiment.state]
-    return {'state': experiment.state, 'protocol': experiment.protocol, 'unit': spec.unit,
+    return {'state': experiment.state, 'description': spec.description,
+            'protocol': experiment.protocol, 'unit': spec.unit,
             'report_unit': spec.report_unit, 'report_scale': spec.report_scale,
             'source': experiment.source, 'n_samples': experiment.n_samples,
             'n_recordings': len(np.unique(experiment.groups)),
