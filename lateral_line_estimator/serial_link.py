@@ -194,6 +194,7 @@ class SerialLink:
             self._serial = port
             self._parser.reset()
             self._stuck.reset()
+            self._stuck_now[:] = False
             self._smoother.reset()
             self._state, self._port_error = PORT_OPEN, ''
             self._opened += 1

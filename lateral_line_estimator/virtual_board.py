@@ -279,6 +279,27 @@ def unplugged(time_s, args):
     return any(start <= time_s < start + args.unplug_for_s for start in args.unplug_at_s)
 
 
+class RealTimeClock:
+    """
+    Pace frames at their board time, counted from the first frame.
+
+    The board's clock (``mcu_time_us``) never pauses, like a real MCU's: if the host
+    falls behind, the late frames go out at once, as a stalled USB link delivers them.
+    """
+
+    def __init__(self):
+        self._start = None
+
+    def wait_until(self, time_s):
+        """Sleep until board time ``time_s`` (s) is due."""
+        now = time.monotonic()
+        if self._start is None:
+            self._start = now - time_s
+        delay = self._start + time_s - now
+        if delay > 0:
+            time.sleep(delay)
+
+
 def run(args, stop):
     """Generate, fault and send frames until ``--duration`` or ``stop()``; return stats."""
     source = FrameSource(args)
@@ -290,7 +311,7 @@ def run(args, stop):
     if capture is None:
         terminal = PseudoTerminal(args.link)
         terminal.create()
-    start = time.monotonic()
+    clock = RealTimeClock()
     count = 0
     try:
         while not stop():
@@ -303,28 +324,26 @@ def run(args, stop):
                 if sent_log is not None:
                     sent_log.write(data)
                 wire, carries_frame = faults.apply(frame, data)
+                if capture is None:
+                    clock.wait_until(time_s)
                 if unplugged(time_s, args):
                     if terminal is not None and terminal.master is not None:
                         terminal.close()
                         stats['unplugs'] += 1
                     stats['frames_unplugged'] += 1
-                    continue
-                if capture is not None:
+                elif capture is not None:
                     capture.write(wire)
                     if carries_frame:
                         faults.sent(frame)
-                    continue
-                if terminal.master is None:
-                    terminal.create()
-                delay = start + time_s - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                if not terminal.listened():
-                    stats['frames_unheard'] += 1
-                elif terminal.write(wire) < len(wire):
-                    stats['frames_truncated'] += 1
-                elif carries_frame:
-                    faults.sent(frame)
+                else:
+                    if terminal.master is None:
+                        terminal.create()
+                    if not terminal.listened():
+                        stats['frames_unheard'] += 1
+                    elif terminal.write(wire) < len(wire):
+                        stats['frames_truncated'] += 1
+                    elif carries_frame:
+                        faults.sent(frame)
     finally:
         for handle in (sent_log, capture):
             if handle is not None:

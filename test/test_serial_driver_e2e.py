@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 
+from lateral_line_estimator.nodes.diagnostics import values_of
 from lateral_line_estimator.protocol import make_parser
 import numpy as np
 import pytest
@@ -63,11 +64,12 @@ def received_seqs(collector, sent):
             for array, imu in zip(collector.arrays, collector.imu, strict=True)]
 
 
-def settle(driver, collector):
+def settle(driver, collector, arrays=True):
     """Wait for the board's exit to reach the driver and all messages the collector."""
     assert wait_for(lambda: driver.link.status()['port_state'] == 'waiting for port')
     frames = driver.link.status()['frames']
-    assert wait_for(lambda: len(collector.arrays) == frames and len(collector.imu) == frames)
+    assert wait_for(lambda: len(collector.imu) == len(collector.pressure['pl1']) == frames
+                    and len(collector.arrays) == (frames if arrays else 0))
     assert wait_for(lambda: collector.link_values().get('frames') == str(frames))
     return collector.link_values()
 
@@ -135,6 +137,30 @@ def test_injected_faults_show_in_the_diagnostics_counters(graph, boards,  # noqa
     # its sync word: then it is skipped as garbage.
     assert int(values['crc_errors']) > 0 and rejected >= corrupted / 2
     assert int(values['resyncs']) >= 1 and int(values['discarded_bytes']) > 0
+
+
+def test_stuck_and_flagged_sensors_are_withheld(graph, boards, tmp_path):  # noqa: F811
+    process, path, stats_path, _ = boards(
+        tmp_path, '--duration', '3', '--stuck-sensor', 'PL2', '--stuck-at-s', '1',
+        '--invalid-sensor', 'PR3')
+    collector = graph.collector()
+    driver = graph.driver(port=path, diagnostics_period_s=0.25, stuck_frames=10)
+    assert wait_for(lambda: connected(driver, collector))
+    finish(process, stats_path)
+    settle(driver, collector, arrays=False)
+    frames = driver.link.status()['frames']
+    # PR3 is flagged in every frame: never published, and so no whole-array message.
+    assert collector.pressure['pr3'] == [] and collector.arrays == []
+    assert len(collector.pressure['pl1']) == frames
+    # PL2 froze at 1 s: published until its 10th identical reading, then withheld.
+    pl2 = [message.fluid_pressure for message in collector.pressure['pl2']]
+    assert frames - 100 < len(pl2) < frames - 50
+    assert len(set(pl2[-9:])) == 1
+    sensors = collector.sensor_status()
+    assert sensors.level == b'\x01'
+    values = values_of(sensors)
+    assert f'PR3:{frames}' in values['withheld_board_flagged']
+    assert values['stuck_now'] == 'PL2' and 'PL2:' in values['withheld_stuck']
 
 
 def test_driver_process_resumes_after_an_unplug_and_stops_cleanly(boards, tmp_path):

@@ -117,7 +117,8 @@ def test_pseudo_terminal_streams_in_real_time_and_survives_an_unplug(tmp_path):
                 port.read(4096)
         port.close()
         # The board prints the path of each new pseudo-terminal, on its own line.
-        assert os.path.realpath(link) == process.stdout.readline().strip()
+        new_path = process.stdout.readline().strip()
+        assert os.path.realpath(link) == new_path
         port = serial.Serial(str(link), timeout=0.1)
         parser.reset()
         frames = []
