@@ -27,6 +27,7 @@
     smoothing_sigma_s: 0.0            # 0 = the bundle's smoothing (any other value must equal it)
     smoothing_width_sigmas: 3.0       # checked against the bundle only when smoothing_sigma_s > 0
     range_margin: 0.5                 # fraction of a feature's training span tolerated outside it
+    max_gap_s: 0.5                    # a longer pause between frames restarts the feature windows
     sync_timeout_s: 0.1               # wait for a frame's missing messages
     sync_hold_frames: 5               # frames a lost sensor reading is held before it counts as missing
     diagnostics_period_s: 1.0

@@ -21,14 +21,36 @@ from lateral_line_estimator.features import StreamFeatures
 from lateral_line_estimator.forest import ForestSet
 from lateral_line_estimator.frame_sync import SensorFrame
 from lateral_line_estimator.layout import STATES
-from lateral_line_estimator.pretreatment import StreamPretreatment
+from lateral_line_estimator.pretreatment import SmoothingSettings, StreamPretreatment
 import numpy as np
 
 #: Aggregations of the per-sample predictions over the last K samples.
 AGGREGATIONS = ('none', 'median', 'mean')
 
 __all__ = ['AGGREGATIONS', 'Estimate', 'EstimateFlag', 'EstimateSet', 'OnlineEstimator',
-           'PredictionAggregator', 'SensorFrame']
+           'options_from_parameters', 'PredictionAggregator', 'SensorFrame']
+
+
+def options_from_parameters(parameters):
+    """
+    Return the :class:`OnlineEstimator` keyword arguments of the estimator node's parameters.
+
+    ``parameters`` maps parameter names (config/params.yaml, section ``/**/estimator``) to
+    values; absent ones keep the defaults. ``tare_samples`` 0 and ``smoothing_sigma_s`` 0
+    mean the bundle's; ``states`` empty means all. Shared by the node and offline replays
+    so both configure the estimator alike.
+    """
+    options = {key: parameters[key] for key in
+               ('aggregation', 'aggregation_samples', 'hydrostatic_compensation',
+                'range_margin', 'max_gap_s') if key in parameters}
+    if parameters.get('states'):
+        options['states'] = tuple(parameters['states'])
+    if parameters.get('tare_samples'):
+        options['tare_samples'] = int(parameters['tare_samples'])
+    if parameters.get('smoothing_sigma_s', 0.0) > 0:
+        options['smoothing'] = SmoothingSettings(
+            parameters['smoothing_sigma_s'], parameters.get('smoothing_width_sigmas', 3.0))
+    return options
 
 
 class EstimateFlag(enum.Flag):
@@ -138,12 +160,15 @@ class OnlineEstimator:
     std)}, given every state each frame (NaN features where a state has none; their
     output is ignored), as :meth:`ForestSet.predict_one` is; the bench passes
     scikit-learn's. With ``tare_at_start`` a tare starts with the first frame;
-    otherwise estimates stay ``NOT_TARED`` until :meth:`request_tare`.
+    otherwise estimates stay ``NOT_TARED`` until :meth:`request_tare`. A stamp more than
+    ``max_gap_s`` (s) after the previous one (the stream stopped: a cable, a restarted
+    driver) restarts the feature windows and aggregation, counted in :attr:`gaps`.
     """
 
     def __init__(self, bundle, states=None, aggregation='median', aggregation_samples=25,
                  tare_samples=None, hydrostatic_compensation=None, smoothing=None,
-                 range_margin=0.5, predictor=None, geometry=None, tare_at_start=True):
+                 range_margin=0.5, predictor=None, geometry=None, tare_at_start=True,
+                 max_gap_s=0.5):
         states = tuple(bundle.models) if states is None or len(states) == 0 else tuple(states)
         missing = [state for state in states if state not in bundle.models]
         if missing:
@@ -190,6 +215,10 @@ class OnlineEstimator:
             self._ranges[state] = (model.feature_min - margin, model.feature_max + margin)
         self.predict = predictor or ForestSet(
             {state: model.forest for state, model in self._models.items()}).predict_one
+        self.max_gap_ns = int(max_gap_s * 1e9)
+        #: Stream gaps longer than ``max_gap_s`` seen so far.
+        self.gaps = 0
+        self._last_stamp_ns = None
         #: The features (k,) each state was given in the last update (NaN when none).
         self.last_features = dict(self._no_features)
         if tare_at_start:
@@ -213,6 +242,9 @@ class OnlineEstimator:
         aggregation restart, since their history refers to the old tare.
         """
         self._pretreatment.start_tare()
+        self._restart_windows()
+
+    def _restart_windows(self):
         for stream in self._features.values():
             stream.reset()
         for aggregator in self._aggregators.values():
@@ -220,6 +252,11 @@ class OnlineEstimator:
 
     def update(self, frame):
         """Take one :class:`SensorFrame` and return the :class:`EstimateSet` for its stamp."""
+        if (self._last_stamp_ns is not None
+                and frame.stamp_ns - self._last_stamp_ns > self.max_gap_ns):
+            self.gaps += 1
+            self._restart_windows()
+        self._last_stamp_ns = frame.stamp_ns
         imu_present = np.isfinite(frame.accel_mps2).all() and np.isfinite(frame.gyro_radps).all()
         # The tare's last frame completes it and still returns nothing.
         taring = self.taring

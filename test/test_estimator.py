@@ -5,7 +5,8 @@ import math
 
 from lateral_line_estimator.bundle import load_bundle
 from lateral_line_estimator.estimator import (EstimateFlag, OnlineEstimator,
-                                              PredictionAggregator, SensorFrame)
+                                              options_from_parameters, PredictionAggregator,
+                                              SensorFrame)
 from lateral_line_estimator.layout import NOMINAL, SENSORS
 from lateral_line_estimator.pretreatment import SmoothingSettings
 import numpy as np
@@ -200,3 +201,28 @@ def test_the_aggregate_spread_is_that_of_the_mixture_of_the_last_k_predictions()
     assert PredictionAggregator('none', 3).push(4.0, 0.5) == (4.0, 0.5)
     mean.clear()
     assert mean.push(7.0, 0.2) == (7.0, pytest.approx(0.2))
+
+
+def test_a_gap_in_the_stream_restarts_the_feature_windows(bundle, recording):
+    frames = frames_of(recording)
+    estimator = OnlineEstimator(bundle)
+    run(estimator, frames[:300])
+    later = [dataclasses.replace(f, stamp_ns=f.stamp_ns + 2_000_000_000) for f in frames[300:]]
+    results = run(estimator, later[:WARMUP['f'] + 1])
+    assert estimator.gaps == 1
+    assert results[0].estimates['f'].flags == EstimateFlag.WARMING_UP
+    assert results[0].estimates['alpha'].valid  # sample features need no window
+    assert results[WARMUP['f']].estimates['f'].flags != EstimateFlag.WARMING_UP
+
+
+def test_node_parameters_translate_to_estimator_options(bundle):
+    assert options_from_parameters({'tare_samples': 0, 'smoothing_sigma_s': 0.0,
+                                    'states': [], 'aggregation': 'mean'}) == {
+        'aggregation': 'mean'}
+    options = options_from_parameters({'tare_samples': 30, 'smoothing_sigma_s': 0.04,
+                                       'smoothing_width_sigmas': 3.0, 'states': ['alpha'],
+                                       'max_gap_s': 1.0, 'frame_id': 'ignored'})
+    assert options == {'tare_samples': 30, 'smoothing': SmoothingSettings(0.04, 3.0),
+                       'states': ('alpha',), 'max_gap_s': 1.0}
+    estimator = OnlineEstimator(bundle, **options)
+    assert estimator.states == ('alpha',) and estimator.settings.tare_samples == 30

@@ -18,13 +18,13 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lateral_line_estimator.bundle import BundleError, load_bundle
-from lateral_line_estimator.estimator import AGGREGATIONS, OnlineEstimator
+from lateral_line_estimator.estimator import (AGGREGATIONS, OnlineEstimator,
+                                              options_from_parameters)
 from lateral_line_estimator.frame_sync import FrameSynchronizer
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array
 from lateral_line_estimator.nodes.estimate_messages import (relative_pose_message,
                                                             relative_states_message)
-from lateral_line_estimator.pretreatment import SmoothingSettings
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -67,16 +67,7 @@ class EstimatorNode(Node):
         value = self._declare_parameters()
         models_dir = value['models_dir'] or default_models_dir()
         self.bundle = load_bundle(models_dir, states=value['states'] or None)
-        smoothing = None
-        if value['smoothing_sigma_s'] > 0:
-            smoothing = SmoothingSettings(value['smoothing_sigma_s'],
-                                          value['smoothing_width_sigmas'])
-        self.estimator = OnlineEstimator(
-            self.bundle, aggregation=value['aggregation'],
-            aggregation_samples=value['aggregation_samples'],
-            tare_samples=value['tare_samples'] or None,
-            hydrostatic_compensation=value['hydrostatic_compensation'],
-            smoothing=smoothing, range_margin=value['range_margin'])
+        self.estimator = OnlineEstimator(self.bundle, **options_from_parameters(value))
         self.sync = FrameSynchronizer(value['sync_timeout_s'], value['sync_hold_frames'])
         self.frame_id = value['frame_id']
         self._latencies_s = deque(maxlen=LATENCY_HISTORY)
@@ -123,6 +114,8 @@ class EstimatorNode(Node):
             ('smoothing_width_sigmas', 3.0, 'window length in sigmas, checked as sigma'),
             ('range_margin', 0.5,
              "fraction of each feature's training span tolerated outside it"),
+            ('max_gap_s', 0.5,
+             f'{float_type}: a longer pause between frames restarts the feature windows'),
             ('sync_timeout_s', 0.1, f"{float_type}: wait for a frame's missing messages"),
             ('sync_hold_frames', 5,
              f'{int_type}: frames a lost sensor is held before it counts as missing'),
@@ -189,6 +182,7 @@ class EstimatorNode(Node):
             'frames_partial': counts.partial,
             'frames_dropped': counts.dropped,
             'late_messages': counts.late_messages,
+            'stream_gaps': self.estimator.gaps,
             'sensors_withheld': ' '.join(self.sync.withheld_sensors) or 'none',
             'update_latency_median_ms': statistics.median(latencies_ms) if latencies_ms
             else 'n/a',
