@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
-from lateral_line_estimator.bagio import BagReader
+from lateral_line_estimator.bagio import absolute_topic, BagReader, GROUND_TRUTH_TOPIC
 from lateral_line_estimator.estimator import EstimateFlag, OnlineEstimator
 from lateral_line_estimator.evaluation import regression_metrics
 from lateral_line_estimator.frame_sync import FrameSynchronizer
@@ -336,15 +336,17 @@ def evaluate_bag_command(bundle, args, out=None):
     import json
     import sys
     out = out or sys.stdout
+    with BagReader(args.bag, args.namespace) as bag:
+        has_truth = absolute_topic(bag.namespace, GROUND_TRUTH_TOPIC) in bag.topics
+    if not has_truth and args.out is None:
+        raise ValueError(f'{args.bag} has no ground truth: give --out DIR to export the '
+                         'estimates (CSV)')
     options, sync = estimator_options(estimator_parameters(args.params))
     estimates = estimate_bag(bundle, args.bag, namespace=args.namespace, **sync, **options)
     if not len(estimates.stamp_ns):
         raise ValueError(f'{args.bag}: no sensor frame in the bag')
     if estimates.has_truth:
         results = bag_metrics(estimates)
-    elif args.out is None:
-        raise ValueError(f'{args.bag} has no ground truth: give --out DIR to export the '
-                         'estimates (CSV)')
     else:
         results = {state: {'mae': math.nan, 'r2': math.nan, 'n': 0,
                            'valid_estimates': int((flags == 0).sum())}

@@ -34,10 +34,10 @@ SPECS = {
     'alpha': FeatureSpec('sample', ('P0', 'PL1', 'PR1', 'PL2', 'PR2')),
 }
 SWEEP_VALUES = (-20 * DEG, 0.0, 20 * DEG)
-SWEEP = Schedule.sweep('alpha', SWEEP_VALUES, 4.0, lead_in_s=2.0)
+SWEEP = Schedule.sweep('alpha', SWEEP_VALUES, 3.0, lead_in_s=2.0)
 SWEEP_SEED = 3
 LEAD_IN_FRAMES = 100
-SWEEP_FRAMES = 700
+SWEEP_FRAMES = 550
 
 _cache = {}
 
@@ -186,12 +186,14 @@ def test_bag_without_truth_exports_its_estimates(tmp_path, capsys, bundle, bag, 
     for state in SPECS:
         assert printed[state]['n'] == 0
         assert printed[state]['valid_estimates'] == int((estimates.flags[state] == 0).sum())
-    header = (tmp_path / 'out' / 'estimates.csv').read_text().splitlines()[0]
+    lines = (tmp_path / 'out' / 'estimates.csv').read_text().splitlines()
+    header = lines[0].split(',')
     assert 'true_alpha' not in header and 'alpha_std' in header
-    plain = estimate_bag(bundle, robot)
-    assert plain.namespace == '/fish7' and not plain.has_truth
+    # The same sensor data give the same estimates, ground truth or not.
     for state in SPECS:
-        assert same(plain.values[state], estimates.values[state])
+        column = header.index(state)
+        exported = [float(line.split(',')[column] or 'nan') for line in lines[1:]]
+        assert same(exported, estimates.values[state])
 
 
 def test_lost_messages_are_held_then_flagged_and_counted(tmp_path, bundle, bag, estimates):
@@ -209,7 +211,8 @@ def test_lost_messages_are_held_then_flagged_and_counted(tmp_path, bundle, bag, 
     assert metrics['alpha']['n'] < bag_metrics(estimates)['alpha']['n']
 
 
-def test_params_file_sets_the_estimator_like_the_node(tmp_path, capsys, bundle, bag):
+def test_params_file_sets_the_estimator_like_the_node(tmp_path, capsys, bundle, bag,
+                                                      estimates):
     params = tmp_path / 'params.yaml'
     params.write_text('/**/estimator:\n  ros__parameters:\n    aggregation: none\n'
                       '    tare_samples: 0\n    smoothing_sigma_s: 0.0\n    range_margin: 0.3\n'
@@ -223,5 +226,5 @@ def test_params_file_sets_the_estimator_like_the_node(tmp_path, capsys, bundle, 
     printed = json.loads(capsys.readouterr().out)
     direct = bag_metrics(estimate_bag(bundle, bag, **sync, **options))
     assert printed['alpha']['mae'] == pytest.approx(direct['alpha']['mae'], rel=1e-12)
-    default = bag_metrics(estimate_bag(bundle, bag))
+    default = bag_metrics(estimates)
     assert printed['alpha']['mae'] != pytest.approx(default['alpha']['mae'], rel=1e-6)

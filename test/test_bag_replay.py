@@ -138,7 +138,7 @@ def test_topics_parameter_and_rate_zero(graph, short_bag):
 def test_node_process_replays_then_exits_and_rejects_a_bad_bag(graph, short_bag, tmp_path):
     listener = Listener(graph, [(Bool, 'ground_truth/flow_on', RELIABLE)])
     command = [sys.executable, '-m', 'lateral_line_estimator.nodes.bag_replay', '--ros-args',
-               '-r', f'__ns:={graph.namespace}', '-p', 'rate:=0.0', '-p', 'start_delay_s:=2.0']
+               '-r', f'__ns:={graph.namespace}', '-p', 'rate:=0.0', '-p', 'start_delay_s:=1.0']
     process = subprocess.run([*command, '-p', f'bag:={short_bag}'], timeout=60)
     assert process.returncode == 0
     assert wait_for(lambda: len(listener.received['ground_truth/flow_on']) == SHORT_FRAMES)
