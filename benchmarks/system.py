@@ -42,7 +42,8 @@ import numpy as np
 import psutil
 
 #: Nodes whose CPU and memory are reported, and the board for reference.
-PROCESSES = ('serial_driver', 'estimator', 'board')
+NODES = ('serial_driver', 'estimator')
+PROCESSES = (*NODES, 'board')
 GOAL_RATE_HZ = 100.0
 GOAL_P99_MS = 10.0
 GOAL_GROWTH_MB_PER_H = 5.0
@@ -57,7 +58,8 @@ def timed_board(send_log, board_argv):
     Run ``virtual_stm32`` with each frame's send time logged to ``send_log`` (.npy).
 
     The board's pseudo-terminal class is replaced by a subclass whose ``write`` notes the
-    system time once a whole frame has been written; nothing else changes. The log is
+    system time as it writes a whole frame (the write to a pseudo-terminal does not
+    block); nothing else changes. The log is
     written when the board exits (SIGINT or ``--duration``): rows (seq, send ns).
     """
     from lateral_line_estimator import virtual_board
@@ -71,8 +73,10 @@ def timed_board(send_log, board_argv):
             self._parser = make_parser()
 
         def write(self, data):
-            written = super().write(data)
+            # Taken before the call: a board descheduled right after its write would
+            # otherwise log a send time later than the estimate's arrival.
             sent_ns = time.time_ns()
+            written = super().write(data)
             if written == len(data):
                 sends.extend((frame.seq, sent_ns) for frame in self._parser.feed(data))
             return written
@@ -108,18 +112,30 @@ def frame_figures(sends, poses, rate_hz, start_ns, end_ns):
     board_start_ns = np.min(sent_ns - index * period_ns)
     pose_index = np.rint((poses[:, 1] - board_start_ns) / period_ns).astype(np.int64)
     in_window = (sent_ns >= start_ns) & (sent_ns < end_ns)
-    window = index[in_window]
-    received = np.isin(window, pose_index)
     position = np.clip(np.searchsorted(index, pose_index), 0, len(index) - 1)
-    matched = (index[position] == pose_index) & in_window[position]
-    latency_ms = (poses[matched, 0] - sent_ns[position[matched]]) * 1e-6
+    latency_ms = (poses[:, 0] - sent_ns[position]) * 1e-6
+    # An estimate received before its frame was sent means the index is wrong: the
+    # driver restarts its stamps when they trail the receive time by over 0.5 s, which
+    # happens only when the board (or the driver) falls that far behind real time.
+    matched = (index[position] == pose_index) & (latency_ms >= 0)
+    window = index[in_window]
+    received = np.isin(window, pose_index[matched])
+    in_window_matched = matched & in_window[position]
+    latency_ms = latency_ms[in_window_matched]
+    board_late_ms = (sent_ns[in_window] - board_start_ns - index[in_window] * period_ns) * 1e-6
+
+    def percentile(values, q):
+        return float(np.percentile(values, q)) if len(values) else math.nan
+
     return {
         'frames_sent': int(len(window)),
         'frames_received': int(received.sum()),
         'frames_dropped': int((~received).sum()),
-        'latency_median_ms': float(np.median(latency_ms)) if len(latency_ms) else math.nan,
-        'latency_p99_ms': float(np.percentile(latency_ms, 99)) if len(latency_ms) else math.nan,
-        'latency_max_ms': float(np.max(latency_ms)) if len(latency_ms) else math.nan,
+        'estimates_unmatched': int((~matched).sum()),
+        'latency_median_ms': percentile(latency_ms, 50),
+        'latency_p99_ms': percentile(latency_ms, 99),
+        'latency_max_ms': percentile(latency_ms, 100),
+        'board_late_p99_ms': percentile(board_late_ms, 99),
     }
 
 
@@ -199,9 +215,10 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
         'cpu_percent': {name: 100.0 * (cpu_after[name] - cpu_before[name]) / elapsed
                         for name in PROCESSES},
         'rss_mb': {name: float(values[-1]) for name, values in rss.items()},
+        # The board keeps its send log in memory: its growth says nothing.
         'rss_growth_mb_per_h': {name: growth_mb_per_h(np.array(rss_times)[keep],
-                                                      values[keep])
-                                for name, values in rss.items()},
+                                                      rss[name][keep])
+                                for name in NODES},
     }
 
 
@@ -209,14 +226,19 @@ def print_table(results):
     """Print one row per rate: frames, latency, CPU and RSS per node."""
     print(f"{'rate Hz':>8}{'sent':>8}{'dropped':>9}{'lat med ms':>12}{'lat p99 ms':>12}"
           f"{'lat max ms':>12}{'CPU drv %':>11}{'CPU est %':>11}{'CPU board %':>13}"
-          f"{'RSS drv MB':>12}{'RSS est MB':>12}")
+          f"{'RSS drv MB':>12}{'RSS est MB':>12}{'board late p99 ms':>19}")
     for row in results:
         cpu, rss = row['cpu_percent'], row['rss_mb']
         print(f"{row['rate_hz']:8g}{row['frames_sent']:8d}{row['frames_dropped']:9d}"
               f"{row['latency_median_ms']:12.2f}{row['latency_p99_ms']:12.2f}"
               f"{row['latency_max_ms']:12.2f}{cpu['serial_driver']:11.1f}"
               f"{cpu['estimator']:11.1f}{cpu['board']:13.1f}"
-              f"{rss['serial_driver']:12.1f}{rss['estimator']:12.1f}")
+              f"{rss['serial_driver']:12.1f}{rss['estimator']:12.1f}"
+              f"{row['board_late_p99_ms']:19.1f}")
+        if row['estimates_unmatched']:
+            print(f"         {row['estimates_unmatched']} estimates could not be matched to "
+                  'their frames (stamps restarted: something fell over 0.5 s behind real '
+                  'time); the drop count is an upper bound')
 
 
 def goal_lines(results, soak):
@@ -230,7 +252,7 @@ def goal_lines(results, soak):
                      f"p99 latency {row['latency_p99_ms']:.2f} ms at {GOAL_RATE_HZ:g} Hz "
                      f'(goal < {GOAL_P99_MS:g} ms)')
     if soak is not None:
-        for name in ('serial_driver', 'estimator'):
+        for name in NODES:
             growth = soak['rss_growth_mb_per_h'][name]
             lines.append(f"{'PASS' if growth < GOAL_GROWTH_MB_PER_H else 'FAIL'}: {name} RSS "
                          f"growth {growth:+.2f} MB/h over a {soak['seconds'] / 60:.0f} min soak "

@@ -9,11 +9,14 @@ tests.
 
 import math
 import os
+from pathlib import Path
+import re
+import sys
 import time
 import uuid
 
 from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
-from lateral_line_estimator.system import FollowerStack
+from lateral_line_estimator.system import ChildProcess, FollowerStack, ros_environment
 import numpy as np
 import pytest
 from test_estimator_support import small_bundle_dir
@@ -25,6 +28,14 @@ LEAD_IN_S = 3.0
 DRIVER_PARAMETERS = {'reconnect_period_s': 0.2}
 STARTUP_TIMEOUT_S = 60.0
 YAW_RAD = 0.35
+CONTROLLER_DOC = Path(__file__).resolve().parents[1] / 'docs' / 'controllers.md'
+
+
+def documented_subscriber():
+    """Return the Python example of docs/controllers.md (its one python block)."""
+    blocks = re.findall(r'```python\n(.*?)```', CONTROLLER_DOC.read_text(), re.S)
+    assert len(blocks) == 1
+    return blocks[0]
 
 
 class Followers:
@@ -106,11 +117,21 @@ def bundle_dir(tmp_path_factory):
 
 def test_two_followers_in_two_namespaces_keep_their_estimates_apart(tmp_path, bundle_dir):
     followers = Followers(tmp_path, bundle_dir, ('follower1', 'follower2'))
+    example = tmp_path / 'yaw_listener.py'
+    example.write_text(documented_subscriber())
+    listener = None
     try:
         followers.start({'follower1': ['--state', f'alpha={YAW_RAD}', '--seed', '1'],
                          'follower2': ['--state', f'alpha={-YAW_RAD}', '--seed', '2']})
+        # The controller docs' example, run the way they say, on follower1 only.
+        listener = ChildProcess(
+            'yaw_listener', [sys.executable, example, '--ros-args', '-r',
+                             f"__ns:={followers.namespaces['follower1']}"],
+            ros_environment(os.environ['ROS_DOMAIN_ID']), tmp_path / 'yaw_listener.log')
         followers.run_for(LEAD_IN_S + 6.0)
     finally:
+        if listener is not None:
+            assert listener.stop() == 0, listener.log_text()
         codes = followers.close()
     assert all(code == 0 for stack in codes.values() for code in stack.values()), codes
     flow_s = LEAD_IN_S + 2.0  # past the tare, the smoothing and the median's window
@@ -125,3 +146,8 @@ def test_two_followers_in_two_namespaces_keep_their_estimates_apart(tmp_path, bu
         # Each namespace follows its own board's yaw: opposite signs, each near its truth.
         assert abs(np.nanmedian(alpha) - yaw) < 0.12, (name, np.nanmedian(alpha))
         assert np.all(np.sign(alpha[np.isfinite(alpha)]) == np.sign(yaw)), name
+    # The documented listener printed follower1's yaw (about +20 deg), never follower2's.
+    printed = [float(value) for value in
+               re.findall(r'^yaw ([+-][0-9.]+) deg', listener.log_text(), re.M)]
+    assert len(printed) > 100, listener.log_text()[-2000:]
+    assert abs(np.median(printed) - np.degrees(YAW_RAD)) < 7.0 and min(printed) > 0

@@ -44,7 +44,7 @@ def register(subparsers):
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument('--duration-s', type=float,
                         help='board time to run, s, lead-in included (default: the whole '
-                             'schedule, about 66 s; 20 is a quick run)')
+                             'schedule, 68 s; 20 is a quick run)')
     parser.add_argument('--models', type=Path, default=default_models_dir(),
                         help='model bundle directory')
     parser.add_argument('--rate-hz', type=float, default=50.0, help='board frame rate, Hz')
