@@ -1,6 +1,7 @@
 """The serial_driver node on a real pseudo-terminal and a real ROS graph (no simulator)."""
 
 import os
+from pathlib import Path
 import threading
 import time
 import tty
@@ -9,7 +10,7 @@ import uuid
 from diagnostic_msgs.msg import DiagnosticArray
 from lateral_line_estimator.layout import SENSOR_TOPICS
 from lateral_line_estimator.nodes.diagnostics import values_of
-from lateral_line_estimator.nodes.serial_driver import SerialDriverNode
+from lateral_line_estimator.nodes.serial_driver import PARAMETERS, SerialDriverNode
 from lateral_line_estimator.protocol import encode, Frame
 import pytest
 import rclpy
@@ -18,6 +19,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, Imu
 from std_msgs.msg import Float64MultiArray
+import yaml
 
 #: Best effort like the driver's sensor QoS, with room for a whole test run.
 SUBSCRIBER_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -233,3 +235,13 @@ def test_csv_frames_and_receive_stamps(graph):
 def test_bad_parameter_is_refused(graph):
     with pytest.raises(ValueError, match='frame_format'):
         graph.driver(port='/dev/null', frame_format='xml')
+
+
+def test_params_yaml_holds_every_parameter_with_its_default(graph):
+    params = yaml.safe_load((Path(__file__).parents[1] / 'config' / 'params.yaml').read_text())
+    defaults = params['/**/serial_driver']['ros__parameters']
+    assert defaults == {name: default for name, default, _ in PARAMETERS}
+    driver = graph.driver(port='/nonexistent/port')
+    for name, _, _ in PARAMETERS:
+        descriptor = driver.describe_parameter(name)
+        assert descriptor.description and descriptor.read_only

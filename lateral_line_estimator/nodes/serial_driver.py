@@ -56,8 +56,10 @@ class SerialDriverNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('serial_driver', **kwargs)
+        # Read once at start (the link is configured from them), hence read-only.
         value = {name: self.declare_parameter(
-                     name, default, ParameterDescriptor(description=description)).value
+                     name, default,
+                     ParameterDescriptor(description=description, read_only=True)).value
                  for name, default, description in PARAMETERS}
         settings = LinkSettings(
             port=value['port'], baud_rate=value['baud_rate'],
