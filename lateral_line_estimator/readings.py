@@ -74,9 +74,10 @@ class StuckSensorDetector:
 
     def update(self, pressure_pa):
         """Add one frame's pressures (Pa); return the (9,) bool mask of stuck sensors."""
-        same = pressure_pa == self._last
-        self._repeats = np.where(same, self._repeats + 1, 1)
-        self._last = pressure_pa.copy()
+        changed = pressure_pa != self._last  # NaN never equals: never stuck, out of range
+        self._repeats += 1
+        self._repeats[changed] = 1
+        self._last[:] = pressure_pa
         return self._repeats >= self.frames
 
 
