@@ -255,7 +255,7 @@ def plot_estimates(out_dir, estimates):
         spec = STATE_SPECS[state]
         value = spec.to_report(values)
         std = spec.to_report(estimates.stds[state])
-        figure, axes = pyplot.subplots(figsize=(9, 3.2))
+        figure, axes = pyplot.subplots(figsize=(10, 3.2))
         if estimates.has_truth:
             axes.fill_between(time_s, 0, 1, where=~estimates.flow_on, color='0.9',
                               transform=axes.get_xaxis_transform(), label='still water')
@@ -267,7 +267,8 @@ def plot_estimates(out_dir, estimates):
         axes.set_xlabel('time since the first frame [s]')
         axes.set_ylabel(f'{state} [{spec.report_unit}]')
         axes.set_title(f'{spec.description}: {Path(estimates.bag).name}')
-        axes.legend(loc='upper right', fontsize='small')
+        # Outside the axes: inside, it would hide part of a sweep.
+        axes.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize='small')
         figure.tight_layout()
         path = out_dir / f'{state}.png'
         figure.savefig(path, dpi=110)
