@@ -37,14 +37,13 @@ FLAGGED_S = STUCK_S + 1.0
 #: Every fault's follower with its board options; they run side by side (fast tests).
 #: 'clean' and 'noisy' share the flume (seed and state) and differ in the cable only.
 BOARDS = {
-    'unplug': ['--state', f'alpha={YAW_RAD}', '--unplug-at-s', str(UNPLUG_S),
-               '--unplug-for-s', str(UNPLUGGED_S)],
+    'unplug': ['--unplug-at-s', str(UNPLUG_S), '--unplug-for-s', str(UNPLUGGED_S)],
     'clean': ['--state', f'alpha={YAW_RAD}', '--seed', '5'],
     'noisy': ['--state', f'alpha={YAW_RAD}', '--seed', '5',
               '--corrupt-byte-rate', f'{FRAME_CORRUPTING_BYTE_RATE:.6f}'],
     'stuck': ['--stuck-sensor', 'PL2', '--stuck-at-s', str(STUCK_S)],
 }
-RUN_S = max(REPLUG_S, FLAGGED_S) + 5.0
+RUN_S = max(REPLUG_S, FLAGGED_S) + 6.0
 
 
 @pytest.fixture(scope='module')
@@ -63,17 +62,24 @@ def followers(tmp_path_factory):
 
 def test_pulled_cable_stops_the_estimates_which_recover_after_replug(followers):
     times, alpha = followers.series('unplug', 'alpha')
-    before = alpha[(times > SETTLED_S) & (times < UNPLUG_S)]
-    assert np.isfinite(before).all() and abs(np.median(before) - YAW_RAD) < 0.12
+    _, frequency = followers.series('unplug', 'f')
+    before = (times > SETTLED_S) & (times < UNPLUG_S)
+    assert np.isfinite(alpha[before]).all() and abs(np.median(alpha[before])) < 0.12
+    assert np.isfinite(frequency[before]).mean() > 0.9
     # While the cable is out nothing valid arrives (the last frames in flight aside).
-    during = alpha[(times > UNPLUG_S + 0.2) & (times < REPLUG_S)]
-    assert not np.isfinite(during).any(), during
-    # The driver finds the re-created port, and valid estimates near the truth resume.
-    after = alpha[times > REPLUG_S + 2.0]
-    assert len(after) > 50 and np.isfinite(after).mean() > 0.9
-    assert abs(np.nanmedian(after) - YAW_RAD) < 0.12
-    gaps = np.diff(times[np.isfinite(alpha)])
-    assert gaps.max() > 0.9 * UNPLUGGED_S
+    during = (times > UNPLUG_S + 0.2) & (times < REPLUG_S)
+    assert not np.isfinite(alpha[during]).any() and not np.isfinite(frequency[during]).any()
+    resumed_s = times[times > UNPLUG_S + 0.2].min()
+    assert resumed_s > 0.9 * REPLUG_S
+    # After the gap the estimator restarts its feature windows: the frequency's 2 s
+    # window is not valid until it has refilled.
+    assert not np.isfinite(frequency[(times >= resumed_s) & (times < resumed_s + 1.0)]).any()
+    # Then the driver's re-opened port carries valid estimates near the truth again.
+    after = times > resumed_s + 3.0
+    assert after.sum() > 50
+    assert np.isfinite(alpha[after]).mean() > 0.9 and np.isfinite(frequency[after]).mean() > 0.9
+    assert abs(np.nanmedian(alpha[after])) < 0.12
+    assert abs(np.nanmedian(frequency[after]) - 0.8) < 0.1
 
 
 def test_corrupted_bytes_keep_the_estimates_within_their_normal_error(followers):
