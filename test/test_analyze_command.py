@@ -26,6 +26,7 @@ def test_analyze_writes_the_report_of_every_file_present(report, capsys):
     assert list(data['experiments']) == ['f', 'beta']  # layout.STATES order
     assert data['settings']['sweep']['n_trees'] == 10 and data['settings']['final_trees'] == 20
     assert data['data']['simulated'] is True and data['wall_time_s'] > 0
+    assert data['cpu_time_s'] > 0 and 'CPU time' in (out / 'report.md').read_text()
     for name in ('f', 'beta'):
         for kind in ('sweep', 'estimated', 'importance', 'oob'):
             assert (out / f'{kind}_{name}_sample.png').stat().st_size > 1000

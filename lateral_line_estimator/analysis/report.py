@@ -99,7 +99,9 @@ def render_markdown(summary):
              f'{summary.get("package_version", "?")}, scikit-learn '
              f'{summary.get("sklearn_version", "?")}) at {summary.get("created_utc", "?")}; '
              f'wall time {_number(summary.get("wall_time_s"))} s with n_jobs = '
-             f'{summary.get("n_jobs", "?")}.', '',
+             f'{summary.get("n_jobs", "?")}, CPU time {_number(summary.get("cpu_time_s"))} s '
+             f'over all processes, load average {_number(summary.get("load_average_1min"))} '
+             'at the end (the machine may have been shared).', '',
              'MAE and values are in report units (deg, mm, Hz); analysis.json holds the same '
              'numbers in SI units (rad, m, Hz). docs/analysis.md explains every number.', '']
     lines += _settings_section(settings, experiments)

@@ -8,6 +8,7 @@ docs/analysis.md explains every number.
 """
 
 from datetime import datetime, timezone
+import os
 from pathlib import Path
 import time
 
@@ -18,6 +19,7 @@ from lateral_line_estimator.analysis import (AnalysisSettings, experiments_from_
 from lateral_line_estimator.datasets import read_dataset
 from lateral_line_estimator.features import FEATURE_SETS
 from lateral_line_estimator.layout import STATE_SPECS, STATES
+import psutil
 import sklearn
 
 JOINT = 'joint'
@@ -75,6 +77,27 @@ def dataset_files(data_dir, experiments=None):
     return files
 
 
+def cpu_seconds():
+    """
+    Return the CPU time (s) of this process and all its workers so far.
+
+    joblib keeps its worker processes alive for reuse, so the live children are asked
+    directly (psutil) and the reaped ones come from ``os.times``. Unlike the wall time
+    this does not depend on what else runs on the machine.
+    """
+    processes = [psutil.Process()]
+    processes += processes[0].children(recursive=True)
+    live = 0.0
+    for process in processes:
+        try:
+            times = process.cpu_times()
+        except psutil.NoSuchProcess:
+            continue
+        live += times.user + times.system
+    reaped = os.times()
+    return live + reaped.children_user + reaped.children_system
+
+
 def settings_from(args):
     """Return the AnalysisSettings the arguments ask for."""
     if 'RF' not in args.methods:
@@ -106,6 +129,7 @@ def run(args):
         'package_version': __version__, 'sklearn_version': sklearn.__version__,
         'created_utc': datetime.now(timezone.utc).isoformat(timespec='seconds'),
         'n_jobs': args.n_jobs, 'wall_time_s': time.monotonic() - started,
+        'cpu_time_s': cpu_seconds(), 'load_average_1min': os.getloadavg()[0],
         'data': {'dir': str(args.data), 'files': sorted(path.name for path in files.values()),
                  'simulated': bool(metadata.get('simulated', False)),
                  'pretreatment': metadata},
