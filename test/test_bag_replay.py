@@ -7,6 +7,7 @@ compares every estimate it publishes with ``lateral-line evaluate``'s on the sam
 """
 
 import math
+from pathlib import Path
 import subprocess
 import sys
 import time
@@ -17,7 +18,7 @@ from lateral_line_estimator.bag_evaluation import (estimate_bag, estimator_optio
 from lateral_line_estimator.bagio import BagReader, IMU_TOPIC, PRESSURE_TOPICS
 from lateral_line_estimator.bundle import load_bundle
 from lateral_line_estimator.layout import NOMINAL
-from lateral_line_estimator.nodes.bag_replay import BagReplayNode
+from lateral_line_estimator.nodes.bag_replay import BagReplayNode, PARAMETERS
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
 from lateral_line_estimator.nodes.estimator_node import EstimatorNode
 from lateral_line_estimator.recording import record_bag, RecordSettings
@@ -31,6 +32,7 @@ from sensor_msgs.msg import FluidPressure, Imu
 from std_msgs.msg import Bool, Float64MultiArray
 from test_bag_evaluation import small_bundle_dir, sweep_bag, SWEEP_FRAMES
 from test_serial_driver import RosGraph, wait_for
+import yaml
 
 BEST_EFFORT = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
 RELIABLE = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
@@ -194,3 +196,19 @@ def test_replay_into_the_estimator_node_equals_evaluate(graph, tmp_path_factory)
     assert mismatched <= damaged_frames * max(expected.settle_frames.values())
     if damaged_frames == 0:
         assert mismatched == 0 and len(poses) == SWEEP_FRAMES
+
+
+def test_params_yaml_holds_every_parameter_with_its_default(graph, short_bag):
+    params = yaml.safe_load((Path(__file__).parents[1] / 'config' / 'params.yaml').read_text())
+    assert params['/**/bag_replay']['ros__parameters'] == {
+        name: default for name, default, _ in PARAMETERS}
+    replay = replay_node(graph, short_bag)
+    for name, default, _ in PARAMETERS:
+        descriptor = replay.describe_parameter(name)
+        assert descriptor.description and descriptor.read_only
+        if name not in ('bag', 'topics'):  # topics: declared by type, with no value
+            assert replay.get_parameter(name).value == default
+    with pytest.raises(ValueError, match='bag'):
+        graph.add(BagReplayNode(namespace=graph.namespace, context=graph.context))
+    with pytest.raises(ValueError, match='rate'):
+        replay_node(graph, short_bag, rate=-1.0)

@@ -41,6 +41,18 @@ from rosbags.interfaces import QosDurability, QosReliability
 
 SENSOR_TOPICS = frozenset([*PRESSURE_TOPICS.values(), IMU_TOPIC])
 
+#: (name, default, description) of every parameter; config/params.yaml holds the defaults.
+PARAMETERS = (
+    ('bag', '', 'rosbag2 bag directory or file to replay (required)'),
+    ('rate', 1.0, 'playback speed factor on the recorded timing; 0: as fast as possible'),
+    ('loop', False, 'start again at the end of the bag'),
+    ('topics', [], 'topics to publish (relative to the recorded namespace, or absolute); '
+                   'empty: all'),
+    ('namespace', '', "namespace the bag's sensor topics were recorded under; '': found "
+                      "from the topic names; '/': the root"),
+    ('start_delay_s', 1.0, 'wait (s) before the first message, for subscribers to match'),
+)
+
 
 def message_class(msgtype):
     """Return the ROS message class of a type name like ``sensor_msgs/msg/Imu``, or None."""
@@ -87,22 +99,13 @@ class BagReplayNode(Node):
         self._replay_publishers = self._create_publishers(value['namespace'], value['topics'])
 
     def _declare_parameters(self):
-        declarations = (
-            ('bag', '', 'rosbag2 bag directory or file to replay'),
-            ('rate', 1.0, 'playback speed factor on the recorded timing; 0: as fast as '
-                          'possible'),
-            ('loop', False, 'start again at the end of the bag'),
-            ('topics', Parameter.Type.STRING_ARRAY,
-             'topics to publish (relative to the recorded namespace, or absolute); '
-             'empty: all'),
-            ('namespace', '', "namespace the bag's sensor topics were recorded under; "
-                              "'': found from the topic names; '/': the root"),
-            ('start_delay_s', 1.0, 'wait (s) before the first message, for subscribers to '
-                                   'match'),
-        )
-        values = {name: self.declare_parameter(
-                      name, default, ParameterDescriptor(description=description)).value
-                  for name, default, description in declarations}
+        """Declare every parameter once (read once, at start); return {name: value}."""
+        values = {}
+        for name, default, description in PARAMETERS:
+            # An empty list says nothing of its element type: declare the type instead.
+            values[name] = self.declare_parameter(
+                name, Parameter.Type.STRING_ARRAY if default == [] else default,
+                ParameterDescriptor(description=description, read_only=True)).value
         values['topics'] = list(values['topics'] or [])
         return values
 
