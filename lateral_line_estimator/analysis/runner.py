@@ -144,9 +144,7 @@ def run_analysis(experiments, settings=AnalysisSettings(), n_jobs=1, progress=Tr
     if len(set(names)) != len(names):
         raise ValueError(f'experiment names repeat: {names}')
     sweep = settings.sweep
-    summary = {}
-    rankings = {}
-    tasks = {}
+    summary, rankings, matrices, tasks = {}, {}, {}, {}
     for experiment in experiments:
         criteria = sensitivity(experiment.hpv, experiment.levels)
         rankings[experiment.name] = {c: rank_sensors(criteria[c]) for c in CRITERIA}
@@ -159,28 +157,32 @@ def run_analysis(experiments, settings=AnalysisSettings(), n_jobs=1, progress=Tr
         for feature_set in settings.feature_sets:
             for sensors in sets:
                 matrix = _Matrix(experiment, sensors, feature_set, sweep.n_splits)
+                matrices[experiment.name, feature_set, sensors] = matrix
                 for method in sweep.methods:
                     trees = sweep.n_trees if method == 'RF' else 1
                     cost = _COST[method] * len(matrix.y) * trees
                     tasks['sweep', experiment.name, feature_set, method, sensors] = (
                         cost, sweep_task, (method, experiment.state, matrix.X, matrix.y,
                                            matrix.folds, sweep))
-            matrix = _Matrix(experiment, SENSORS, feature_set, sweep.n_splits)
+            matrix = matrices[experiment.name, feature_set, canonical(SENSORS)]
             tasks['importance', experiment.name, feature_set] = (
                 len(matrix.y) * settings.final_trees * 2, _importance_task,
                 (experiment.state, matrix, settings, settings.oob_checkpoints()))
     results = _run_tasks(tasks, n_jobs, progress, 'sweep and importance')
 
-    predictions = {}
-    validations = {}
+    predictions, validations = {}, {}
     for experiment in experiments:
         for feature_set in settings.feature_sets:
-            entry = _feature_set_summary(experiment, feature_set, rankings[experiment.name],
-                                         results, settings)
+            def matrix_of(sensors):
+                return matrices[experiment.name, feature_set, sensors]
+
+            entry = _feature_set_summary(experiment.name, feature_set,
+                                         rankings[experiment.name], results, matrix_of,
+                                         settings)
             summary[experiment.name]['feature_sets'][feature_set] = entry
-            selected = tuple(entry['selection']['sensors'])
-            matrix = _Matrix(experiment, selected, feature_set, sweep.n_splits)
-            fit = results['sweep', experiment.name, feature_set, 'RF', canonical(selected)]
+            chosen = canonical(entry['selection']['sensors'])
+            fit = results['sweep', experiment.name, feature_set, 'RF', chosen]
+            matrix = matrix_of(chosen)
             predictions[experiment.name, feature_set] = {
                 'truth': matrix.y, 'levels': matrix.levels,
                 'in_sample': fit['in_sample'], 'grouped_cv': fit['grouped_cv']}
@@ -194,16 +196,12 @@ def run_analysis(experiments, settings=AnalysisSettings(), n_jobs=1, progress=Tr
                           predictions=predictions)
 
 
-def _feature_set_summary(experiment, feature_set, rankings, results, settings):
-    """Assemble one feature set's sweep, selection and importance of an experiment."""
-    matrices = {}
+def _feature_set_summary(name, feature_set, rankings, results, matrix_of, settings):
+    """
+    Assemble one feature set's sweep, selection and importance of experiment ``name``.
 
-    def matrix(sensors):
-        if sensors not in matrices:
-            matrices[sensors] = _Matrix(experiment, sensors, feature_set,
-                                        settings.sweep.n_splits)
-        return matrices[sensors]
-
+    ``matrix_of(sensors)`` returns the feature matrix of a canonical sensor set.
+    """
     sweep = {}
     for method in settings.sweep.methods:
         sweep[method] = {}
@@ -211,20 +209,20 @@ def _feature_set_summary(experiment, feature_set, rankings, results, settings):
             sweep[method][criterion] = {}
             for m, sensors in enumerate(sets, start=1):
                 key = canonical(sensors)
-                fit = results['sweep', experiment.name, feature_set, method, key]
-                data = matrix(key)
+                fit = results['sweep', name, feature_set, method, key]
+                truth = matrix_of(key).y
                 sweep[method][criterion][str(m)] = {
                     'sensors': list(sensors),
-                    'in_sample': score(data.y, fit['in_sample']),
-                    'grouped_cv': score(data.y, fit['grouped_cv']),
+                    'in_sample': score(truth, fit['in_sample']),
+                    'grouped_cv': score(truth, fit['grouped_cv']),
                     **fit['facts']}
     rf_r2 = {criterion: {int(m): entry['grouped_cv']['r2'] for m, entry in by_m.items()}
              for criterion, by_m in sweep['RF'].items()}
     selection = select_sensors(rankings, rf_r2, settings.tolerance)
     chosen = canonical(selection.sensors)
-    fit = results['sweep', experiment.name, feature_set, 'RF', chosen]
-    data = matrix(chosen)
-    forest = results['importance', experiment.name, feature_set]
+    fit = results['sweep', name, feature_set, 'RF', chosen]
+    data = matrix_of(chosen)
+    forest = results['importance', name, feature_set]
     names = FeatureSpec(feature_set, SENSORS).names
     importance = forest['importance']['importance']
     return {
