@@ -117,7 +117,7 @@ def plot_curves(curves, path):
     figure, axes = pyplot.subplots(1, len(states), figsize=(4.2 * len(states), 3.8),
                                    squeeze=False)
     for axis, state in zip(axes[0], states):
-        for leaves in LEAF_LIMITS:
+        for leaves in dict.fromkeys(row['max_leaf_nodes'] for row in curves[state]):
             rows = sorted((row for row in curves[state] if row['max_leaf_nodes'] == leaves),
                           key=lambda row: row['n_estimators'])
             if not rows:
@@ -136,6 +136,28 @@ def plot_curves(curves, path):
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     pyplot.close(figure)
+
+
+def write_markdown(result, path):
+    """Write the study's table (one row per state and grid point) and choice as Markdown."""
+    lines = ['# Forest size against accuracy', '',
+             f"Feature set `{result['feature_set']}`, {result['cv_splits']}-fold grouped "
+             'cross-validation by recording; size is the compressed `.npz` of the forest '
+             'trained on all rows. Figure: size_study.png.', '',
+             '| state | trees | leaf limit | nodes | size (MB) | grouped-CV R^2 | MAE (SI) |',
+             '|---|---|---|---|---|---|---|']
+    for state, rows in result['curves'].items():
+        for row in rows:
+            lines.append(f"| {state} | {row['n_estimators']} | "
+                         f"{row['max_leaf_nodes'] or 'unlimited'} | {row['n_nodes']} | "
+                         f"{row['size_mb']:.3f} | {row['r2']:.4f} | {row['mae']:.4g} |")
+    choice = result['choice']
+    lines += ['', 'Smallest grid point within 0.01 R^2 of the unconstrained forest (most '
+              'trees, no leaf limit) for every state above: '
+              + (f"{choice['n_estimators']} trees, leaf limit "
+                 f"{choice['max_leaf_nodes'] or 'unlimited'}, {choice['total_mb']:.3f} MB, "
+                 f"worst R^2 loss {choice['worst_r2_loss']:.4f}." if choice else 'none.'), '']
+    Path(path).write_text('\n'.join(lines))
 
 
 def main(argv=None):
@@ -176,6 +198,7 @@ def main(argv=None):
               'choice': choose_limits(curves)}
     (args.out / 'size_study.json').write_text(json.dumps(result, indent=2) + '\n')
     plot_curves(curves, args.out / 'size_study.png')
+    write_markdown(result, args.out / 'size_study.md')
     print(json.dumps(result['choice']))
     return 0
 
