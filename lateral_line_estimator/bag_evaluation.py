@@ -214,6 +214,16 @@ def bag_metrics(estimates):
     return results
 
 
+def tare_frames_with_flow(estimates):
+    """Return how many frames of the estimator's tare had the flow on (0 without truth)."""
+    if not estimates.has_truth:
+        return 0
+    taring = np.zeros(len(estimates.stamp_ns), dtype=bool)
+    for flags in estimates.flags.values():
+        taring |= (flags & EstimateFlag.TARING.value) != 0
+    return int((taring & estimates.flow_on).sum())
+
+
 def write_estimates_csv(path, estimates):
     """
     Write one row per frame: time and stamp, each state's value, std and flags (SI).
@@ -346,6 +356,11 @@ def evaluate_bag_command(bundle, args, out=None):
     estimates = estimate_bag(bundle, args.bag, namespace=args.namespace, **sync, **options)
     if not len(estimates.stamp_ns):
         raise ValueError(f'{args.bag}: no sensor frame in the bag')
+    disturbed = tare_frames_with_flow(estimates)
+    if disturbed:
+        print(f'warning: {disturbed} frames of the tare had the flow on (the bag\'s still-water '
+              'lead-in is shorter than the tare): every estimate is biased; record a longer '
+              'lead-in', file=sys.stderr)
     if estimates.has_truth:
         results = bag_metrics(estimates)
     else:

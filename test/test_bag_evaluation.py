@@ -12,11 +12,13 @@ import types
 
 from lateral_line_estimator import cli
 from lateral_line_estimator.bag_evaluation import (bag_metrics, estimate_bag,
-                                                   estimator_options, estimator_parameters)
+                                                   estimator_options, estimator_parameters,
+                                                   tare_frames_with_flow)
 from lateral_line_estimator.bagio import (BagReader, BagWriter, RECORDED_TOPICS, TYPESTORE)
 from lateral_line_estimator.bundle import load_bundle, write_bundle
 from lateral_line_estimator.estimator import EstimateFlag, OnlineEstimator, SensorFrame
 from lateral_line_estimator.features import FeatureSpec
+from lateral_line_estimator.layout import NOMINAL
 from lateral_line_estimator.recording import record_bag, RecordSettings
 from lateral_line_estimator.schedule import Schedule
 from lateral_line_estimator.sim import FlumeSimulator
@@ -228,3 +230,11 @@ def test_params_file_sets_the_estimator_like_the_node(tmp_path, capsys, bundle, 
     assert printed['alpha']['mae'] == pytest.approx(direct['alpha']['mae'], rel=1e-12)
     default = bag_metrics(estimates)
     assert printed['alpha']['mae'] != pytest.approx(default['alpha']['mae'], rel=1e-6)
+
+
+def test_a_tare_taken_with_the_flow_on_is_reported(tmp_path, capsys, bundle):
+    short = tmp_path / 'short_lead_in'
+    record_bag(short, Schedule.steady(NOMINAL.replace(alpha=0.2), 2.0, lead_in_s=0.6))
+    assert tare_frames_with_flow(estimate_bag(bundle, short)) == PROTOCOL.tare_samples - 30
+    assert cli.main(['evaluate', '--models', str(bundle.path), '--bag', str(short)]) == 0
+    assert '20 frames of the tare had the flow on' in capsys.readouterr().err
