@@ -5,7 +5,8 @@ ROS-free process orchestration shared by ``lateral-line demo``, ``benchmarks/sys
 and the system tests. Every program is started through its installed console script
 (found next to ``sys.executable``, as ``ros2 run`` would find it), the nodes with
 ``--ros-args --params-file config/params.yaml`` and a namespace, each in its own process
-group so that stopping it also stops anything it started. Children always get
+group so that stopping it also stops anything it started (and, on Linux, with a
+parent-death signal, so that none outlives a killed parent). Children always get
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and an explicit ``ROS_DOMAIN_ID``: nothing
 leaves this host.
 
@@ -15,6 +16,7 @@ appears when the STM32 is plugged in). The board's still-water lead-in then cove
 estimator's tare.
 """
 
+import ctypes
 import os
 from pathlib import Path
 import signal
@@ -26,6 +28,16 @@ import time
 STOP_GRACE_S = 5.0
 
 PACKAGE = 'lateral_line_estimator'
+#: prctl option that makes Linux signal a child when its parent dies.
+_PR_SET_PDEATHSIG = 1
+# Loaded before any fork: the child between fork and exec must not load libraries.
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith('linux') else None
+
+
+def _terminate_with_parent():
+    """Run in the child before exec: SIGTERM it if its parent dies (even by SIGKILL)."""
+    if _LIBC is not None:
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def console_script(name):
@@ -98,7 +110,8 @@ class ChildProcess:
         self._log = open(self.log_path, 'wb')
         self.process = subprocess.Popen(self.command, env=environment, stdin=subprocess.DEVNULL,
                                         stdout=self._log, stderr=subprocess.STDOUT,
-                                        start_new_session=True)
+                                        start_new_session=True,
+                                        preexec_fn=_terminate_with_parent)
 
     @property
     def pid(self):

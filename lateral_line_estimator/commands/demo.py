@@ -121,7 +121,7 @@ class Scoreboard:
         time_s, segment, values = self.latest
         parts = [f'{time_s:6.1f} s']
         if not segment.flow_on:
-            parts.append('still water (tare)')
+            parts.append('still water (lead-in, tare)')
         for state in self.states:
             spec = STATE_SPECS[state]
             digits = DIGITS.get(spec.report_unit, 1)
@@ -173,6 +173,10 @@ def run(args):
     # Imported here: rclpy loads only for the demo, not for every lateral-line command.
     from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
 
+    # Ctrl-C and SIGTERM both end the demo through its clean-up, even when the shell
+    # started it with SIGINT ignored (a background job).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     with tempfile.TemporaryDirectory(prefix='lateral_line_demo_') as temporary:
         work_dir = args.log_dir or Path(temporary)
         print(f'bundle {bundle.path} ({"simulated" if bundle.simulated else "recorded"} '
@@ -207,10 +211,10 @@ def run(args):
             status = 1
         finally:
             # A second Ctrl-C must not leave children behind.
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(signum, signal.SIG_IGN)
             codes = stack.stop()
             monitor.close()
-            signal.signal(signal.SIGINT, previous)
         print(scoreboard.table())
         unclean = {name: code for name, code in codes.items() if code not in (0, None)}
         exits = ', '.join(f'{name} exit {code}' for name, code in codes.items())
