@@ -5,6 +5,7 @@ import csv
 import io
 import json
 
+from lateral_line_estimator import cli
 from lateral_line_estimator.commands import decode
 from lateral_line_estimator.protocol import encode, Frame
 import pytest
@@ -51,3 +52,13 @@ def test_jsonl_output_round_trips_the_frames(tmp_path, capsys):
     decoded = [json.loads(line) for line in lines]
     assert [Frame(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
             for d in decoded] == sent
+
+
+def test_through_the_lateral_line_command(tmp_path, capsys):
+    capture = tmp_path / 'capture.bin'
+    capture.write_bytes(b''.join(encode(frame) for frame in frames(4)))
+    assert cli.main(['decode', str(capture)]) == 0
+    assert len(capsys.readouterr().out.splitlines()) == 1 + 4
+    assert cli.main(['decode', str(tmp_path / 'missing.bin')]) == 1
+    out, err = capsys.readouterr()
+    assert out == '' and 'No such file' in err

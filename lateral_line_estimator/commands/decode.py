@@ -8,6 +8,7 @@ errors, resyncs, sequence gaps, ...) go to standard error.
 
 import csv
 import json
+import os
 import sys
 
 from lateral_line_estimator.layout import SENSORS
@@ -43,18 +44,24 @@ def frame_row(frame):
 def run(args):
     """Decode ``args.capture``; return 0."""
     parser = make_parser(args.frame_format)
+    source = sys.stdin.buffer if args.capture == '-' else open(args.capture, 'rb')
     out = sys.stdout
     writer = csv.writer(out, lineterminator='\n')
-    if args.format == 'csv':
-        writer.writerow(CSV_COLUMNS)
-    source = sys.stdin.buffer if args.capture == '-' else open(args.capture, 'rb')
-    with source:
-        while chunk := source.read(CHUNK_BYTES):
-            for frame in parser.feed(chunk):
-                if args.format == 'csv':
-                    writer.writerow(frame_row(frame))
-                else:
-                    out.write(json.dumps(frame._asdict()) + '\n')
+    try:
+        with source:
+            if args.format == 'csv':
+                writer.writerow(CSV_COLUMNS)
+            while chunk := source.read(CHUNK_BYTES):
+                for frame in parser.feed(chunk):
+                    if args.format == 'csv':
+                        writer.writerow(frame_row(frame))
+                    else:
+                        out.write(json.dumps(frame._asdict()) + '\n')
+            out.flush()
+    except BrokenPipeError:
+        # The reader stopped early (``| head``): not an error. Point stdout at devnull so
+        # the interpreter's final flush does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), out.fileno())
     for name, value in parser.counters.as_dict().items():
         print(f'{name}: {value}', file=sys.stderr)
     return 0
