@@ -358,7 +358,7 @@ def evaluate_bag_command(bundle, args, out=None):
         raise ValueError(f'{args.bag}: no sensor frame in the bag')
     disturbed = tare_frames_with_flow(estimates)
     if disturbed:
-        print(f'warning: {disturbed} frames of the tare had the flow on (the bag\'s still-water '
+        print(f'warning: {disturbed} frames of the tare had the flow on (the still-water '
               'lead-in is shorter than the tare): every estimate is biased; record a longer '
               'lead-in', file=sys.stderr)
     if estimates.has_truth:
