@@ -120,7 +120,7 @@ def test_report_files_and_load_selection(analysed, tmp_path):
     assert data['format'] == 'lateral_line_estimator.analysis' and data['format_version'] == 1
     report = (tmp_path / 'report.md').read_text()
     assert '| sensor | C1 (1) | C2 (Pa) |' in report and 'SIMULATED' in report
-    assert '| d | mm | ' in report and '80/20' in report
+    assert '| d | mm | ' in report and '80/20' in report and 'Goal grouped-CV R^2' in report
     selection = load_selection(tmp_path / 'analysis.json')
     chosen = data['experiments']['d']['feature_sets']['sample']['selection']
     assert selection['d'].sensors == tuple(chosen['sensors'])

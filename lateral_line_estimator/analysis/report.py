@@ -20,6 +20,11 @@ FORMAT_VERSION = 1
 #: The study's in-sample R^2 range over the seven experiments (RF at M_r).
 STUDY_R2 = (0.949, 0.985)
 
+#: The package's goals (issue 4): grouped-CV R^2 per state, and the test MAE of yaw at
+#: +-60 deg, where the study had 45 deg at +60.
+GOAL_R2 = 0.95
+GOAL_YAW_DEG, GOAL_YAW_MAE_DEG, STUDY_YAW_MAE_DEG = 60.0, 10.0, 45.0
+
 
 def _json_ready(value):
     """Return ``value`` with NaN and infinities as None, so the file is strict JSON."""
@@ -174,7 +179,39 @@ def _main_section(experiments, feature_set):
             f'The study reported in-sample R^2 of {STUDY_R2[0]} to {STUDY_R2[1]}; the '
             "package's own figures are the grouped-CV columns.", '',
             *_table(['experiment', 'unit', 'criterion', 'M_r', 'sensors', 'R^2 in-sample',
-                     'MAE in-sample', 'R^2 grouped CV', 'MAE grouped CV'], rows), '']
+                     'MAE in-sample', 'R^2 grouped CV', 'MAE grouped CV'], rows), '',
+            *_goal_lines(experiments, feature_set), '']
+
+
+def _mae_at(pairs, value, tolerance=1e-6):
+    """Return the MAE of ``[value, MAE]`` pairs at ``value`` (SI), or None."""
+    return next((mae for v, mae in pairs if abs(v - value) < tolerance), None)
+
+
+def _goal_lines(experiments, feature_set):
+    """Return the lines checking the package's goals on grouped CV."""
+    studied = {name: entry for name, entry in experiments.items()
+               if entry['protocol'] == 'study'}
+    if not studied:
+        return []
+    failing = [name for name, entry in studied.items()
+               if not entry['feature_sets'][feature_set]['selection']['grouped_cv']['r2']
+               >= GOAL_R2]
+    lines = [f'- Goal grouped-CV R^2 >= {GOAL_R2} for every state: '
+             + (f'missed by {", ".join(failing)}.' if failing else 'met.')]
+    if 'alpha' in studied:
+        entry = studied['alpha']
+        by_set = entry['feature_sets'][feature_set]
+        scale = entry['report_scale']
+        for sign in (-1, 1):
+            value = sign * GOAL_YAW_DEG / scale
+            grouped = _mae_at(by_set['selection']['grouped_cv']['mae_per_value'], value)
+            split = _mae_at(by_set.get('validation', {}).get('mae_per_value', []), value)
+            lines.append(f'- Yaw at {sign * GOAL_YAW_DEG:+.0f} deg: grouped-CV MAE '
+                         f'{_number(grouped, scale)} deg, 80/20 test MAE '
+                         f'{_number(split, scale)} deg (goal < {GOAL_YAW_MAE_DEG:.0f} deg; '
+                         f'the study: {STUDY_YAW_MAE_DEG:.0f} deg at +60).')
+    return lines
 
 
 def _experiment_section(name, entry, feature_set, settings):
