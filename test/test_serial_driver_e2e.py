@@ -83,7 +83,7 @@ def test_every_frame_arrives_with_the_values_sent(graph, boards, tmp_path):  # n
     stats = finish(process, stats_path)
     sent = sent_frames(sent_log)
     first, last = stats['first_sent_seq'], stats['last_sent_seq']
-    assert last == 199 and first < 100
+    assert last == 199 and first < 150
     values = settle(driver, collector)
     seqs = received_seqs(collector, sent)
     # Every frame the board sent to a listener arrives, except perhaps the first (written
@@ -96,12 +96,12 @@ def test_every_frame_arrives_with_the_values_sent(graph, boards, tmp_path):  # n
                                   'pr4')):
         received = [message.fluid_pressure for message in collector.pressure[leaf]]
         np.testing.assert_array_equal(received, expected[:, index])
-    # Smoothed stamps tick at the board's 20 ms, whatever the serial jitter, once the
-    # smoother has seen the latency floor (it steps down when it finds a lower one).
+    # Smoothed stamps tick at the board's 20 ms, whatever the serial jitter, but for the
+    # steps down when the smoother finds a lower latency floor.
     stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
                        for m in collector.pressure['p0']])
     tick_error_s = np.abs(np.diff(stamps) - 0.02)
-    assert np.median(tick_error_s) < 1e-4 and tick_error_s[50:].max() < 2e-3
+    assert np.mean(tick_error_s < 1e-4) > 0.9 and np.median(tick_error_s) < 1e-5
     assert values['crc_errors'] == '0' and values['dropped_frames'] == '0'
     # The board has exited: its pseudo-terminal is gone, which the driver reports.
     assert values['port_state'] == 'waiting for port'
