@@ -54,7 +54,11 @@ def parse_state(items):
 def build_parser():
     """Return the argument parser of ``virtual_stm32``."""
     parser = argparse.ArgumentParser(
-        prog='virtual_stm32', description=__doc__.split('\n\n')[1],
+        prog='virtual_stm32',
+        description='The flume simulator streamed in real time as STM32 frames on a '
+                    'pseudo-terminal (its path is the first line of output), or written '
+                    'to a capture file with --output; faults on request. See '
+                    'docs/driver.md and docs/protocol.md.',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--state', action='append', default=[], metavar='NAME=VALUE',
