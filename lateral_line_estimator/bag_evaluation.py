@@ -46,9 +46,9 @@ class BagEstimates:
     where no estimate was made; ``flags`` {state: (n,) int} the :class:`EstimateFlag`
     values (0 = valid); ``truth`` (n, 7) true states in ``layout.STATES`` order and
     ``flow_on`` (n,) bool, or both None for a bag without ground truth (rows without a
-    truth message hold NaN and False); ``frames`` the synchronised frames themselves;
-    ``sync_counts`` the synchroniser's counts; ``settle_frames`` {state: frames after the
-    flow starts whose windows still reach into still water}.
+    truth message hold NaN and False); ``sync_counts`` the synchroniser's counts;
+    ``settle_frames`` {state: frames after the flow starts whose windows still reach
+    into still water}.
     """
 
     bag: str
@@ -59,7 +59,6 @@ class BagEstimates:
     flags: dict
     truth: np.ndarray
     flow_on: np.ndarray
-    frames: list
     sync_counts: object
     settle_frames: dict
 
@@ -132,12 +131,10 @@ def estimate_bag(bundle, bag_path, namespace=None, states=None, sync_timeout_s=0
     """
     estimator = OnlineEstimator(bundle, states=states, **estimator_options)
     sync = FrameSynchronizer(sync_timeout_s, sync_hold_frames)
-    frames, results, truth, flow_on = [], [], {}, {}
+    results, truth, flow_on = [], {}, {}
 
     def consume(ready):
-        for frame in ready:
-            frames.append(frame)
-            results.append(estimator.update(frame))
+        results.extend(estimator.update(frame) for frame in ready)
 
     with BagReader(bag_path, namespace) as bag:
         resolved_namespace = bag.namespace
@@ -168,7 +165,7 @@ def estimate_bag(bundle, bag_path, namespace=None, states=None, sync_timeout_s=0
         stds={s: np.array([r.estimates[s].std for r in results]) for s in chosen},
         flags={s: np.array([r.estimates[s].flags.value for r in results], dtype=int)
                for s in chosen},
-        truth=truth_rows, flow_on=flow_rows, frames=frames, sync_counts=sync.counts,
+        truth=truth_rows, flow_on=flow_rows, sync_counts=sync.counts,
         settle_frames={s: smoothing + bundle.models[s].features.warmup_samples(
             estimator.settings.rate_hz) + estimator.aggregation_samples for s in chosen})
 

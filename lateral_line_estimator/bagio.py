@@ -236,11 +236,6 @@ class BagReader:
         """Return the log time (ns) of the bag's first message."""
         return self._reader.start_time
 
-    @property
-    def duration_s(self):
-        """Return the time (s) from the first to the last message."""
-        return self._reader.duration * 1e-9
-
     def relative(self, name):
         """Return a topic name relative to the namespace, or None if it lies outside."""
         prefix = self.namespace + '/'

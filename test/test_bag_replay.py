@@ -212,3 +212,16 @@ def test_params_yaml_holds_every_parameter_with_its_default(graph, short_bag):
         graph.add(BagReplayNode(namespace=graph.namespace, context=graph.context))
     with pytest.raises(ValueError, match='rate'):
         replay_node(graph, short_bag, rate=-1.0)
+
+
+def test_loop_starts_again_until_stopped(graph, short_bag):
+    replay = replay_node(graph, short_bag, rate=0.0, start_delay_s=0.0, loop=True,
+                         topics=['ground_truth/flow_on'])
+    replay.start()
+    assert wait_for(lambda: replay.loops >= 2)
+    assert not replay.finished.is_set()
+    assert replay.published['/fish2/ground_truth/flow_on'] >= 2 * SHORT_FRAMES
+    graph.executor.remove_node(replay)
+    graph.nodes.remove(replay)
+    replay.destroy_node()
+    assert replay.finished.is_set()
