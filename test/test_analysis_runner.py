@@ -156,3 +156,22 @@ def test_study_folds_hold_out_one_recording_of_every_value(analysed):
         held = folds == fold
         assert set(np.unique(experiment.levels[held])) == set(STATE_SPECS['d'].grid)
         assert len(np.unique(experiment.groups[held])) == len(STATE_SPECS['d'].grid)
+
+
+def test_feature_sets_are_analysed_side_by_side(tmp_path):
+    write_synthetic_study(tmp_path, 'd', samples=20)
+    # At 5 Hz the default 2 s window spans 10 samples: 9 warm-up rows per recording.
+    write_metadata(tmp_path, {'rate_hz': 5.0,
+                              'smoothing': {'sigma_s': 0.04, 'width_sigmas': 3.0}})
+    experiments = experiments_from_dataset(read_dataset(tmp_path / 'd.csv'))
+    settings = AnalysisSettings(sweep=SweepSettings(n_trees=4, methods=('RF',)),
+                                final_trees=6, feature_sets=('sample', 'window'))
+    result = run_analysis(experiments, settings, progress=False)
+    by_set = result.summary['experiments']['d']['feature_sets']
+    recordings = 5 * len(STATE_SPECS['d'].grid)
+    assert by_set['sample']['selection']['grouped_cv']['n'] == recordings * 20
+    assert by_set['window']['selection']['grouped_cv']['n'] == recordings * (20 - 9)
+    assert by_set['window']['importance']['order'][0] == 'P0_mean'
+    assert len(by_set['window']['importance']['features']) > len(SENSORS)
+    written = {path.name for path in write_report(result, tmp_path / 'report', {})}
+    assert {'sweep_d_sample.png', 'sweep_d_window.png'} <= written
