@@ -9,8 +9,8 @@ module fits small forests on them. Built once per test session (a few seconds).
 import types
 
 from lateral_line_estimator.bundle import write_bundle
+from lateral_line_estimator.commands.bench import simulated_frames
 from lateral_line_estimator.features import features_from_recording, FeatureSpec
-from lateral_line_estimator.frame_sync import SensorFrame
 from lateral_line_estimator.layout import NOMINAL, STATE_SPECS
 from lateral_line_estimator.pretreatment import pretreat_recording, PretreatmentSettings
 from lateral_line_estimator.sim import FlumeSimulator
@@ -41,12 +41,9 @@ def simulate(state, flow_samples, seed, tare_samples=TARE_SAMPLES):
     return type(still).concatenate([still, flowing])
 
 
-def frames_of(recording, start_ns=1_000_000_000):
+def frames_of(recording):
     """Return the recording's rows as estimator frames with 50 Hz stamps."""
-    period_ns = int(round(1e9 / RATE_HZ))
-    return [SensorFrame(start_ns + i * period_ns, recording.pressure_pa[i],
-                        recording.accel_mps2[i], recording.gyro_radps[i])
-            for i in range(len(recording))]
+    return simulated_frames(recording, RATE_HZ)
 
 
 def _study_dataset(state, seeds=(1, 2, 3)):
