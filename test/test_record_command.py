@@ -6,7 +6,7 @@ from pathlib import Path
 
 from lateral_line_estimator import cli
 from lateral_line_estimator.bagio import BagReader, RECORDED_TOPICS, SENSOR_DATA_QOS
-from lateral_line_estimator.layout import NOMINAL, SENSORS, STATES
+from lateral_line_estimator.layout import NOMINAL, SENSORS, STATE_SPECS, STATES
 from lateral_line_estimator.nodes.driver_messages import DriverMessages
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
 from lateral_line_estimator.nodes.serial_driver import PARAMETERS
@@ -136,6 +136,19 @@ def test_schedule_file_is_cut_to_the_duration_in_sqlite3_under_a_namespace(tmp_p
     assert set(d[150:]) == {0.015} and set(f[150:]) == {0.9} and set(amplitude) == {0.2}
     flow = [m[2] for m in decoded(tmp_path / 'bag', 'flow_on')]
     assert flow == [False] * 50 + [True] * 150
+
+
+def test_sweep_steps_a_state_through_its_grid_with_the_others_held(tmp_path, capsys):
+    summary = record(capsys, tmp_path / 'sweep', '--sweep', 'f', '--step-s', '1',
+                     '--lead-in-s', '1', '--state', 'alpha=0.1')
+    assert summary['frames'] == 50 * (1 + len(STATE_SPECS['f'].grid))
+    truth = np.array([m[2] for m in decoded(tmp_path / 'sweep', 'truth')])
+    f = truth[50:, STATES.index('f')].reshape(-1, 50)
+    assert list(f[:, 0]) == list(STATE_SPECS['f'].grid) and (f == f[:, :1]).all()
+    assert set(truth[:, STATES.index('alpha')]) == {0.1}
+    assert cli.main(['record', '--out', str(tmp_path / 'x'), '--schedule', 'any.yaml',
+                     '--state', 'A=0.1']) == 1
+    assert 'exclude each other' in capsys.readouterr().err
 
 
 def test_truncated_cuts_or_holds_the_last_step():

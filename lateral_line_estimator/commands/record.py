@@ -1,12 +1,13 @@
 """
 ``lateral-line record``: a simulated flume session written as a rosbag2 bag.
 
-The simulator runs a schedule (or one held state) and its samples take the robot's
-path: board frame, binary encoding, the driver's parser, readings and stamps. The bag
-holds the nine ``pressure/<sensor>`` topics and ``imu/data_raw`` (sensor-data QoS) and
-the ground truth ``ground_truth/relative_states`` and ``ground_truth/flow_on``
-(reliable); docs/bags.md describes it. Every session starts with still water (flow and
-fin stopped), marked by ``flow_on`` false, so that the estimator's tare sees still water.
+The simulator runs a schedule, a sweep of one state through its study grid, or one held
+state, and its samples take the robot's path: board frame, binary encoding, the
+driver's parser, readings and stamps. The bag holds the nine ``pressure/<sensor>``
+topics and ``imu/data_raw`` (sensor-data QoS) and the ground truth
+``ground_truth/relative_states`` and ``ground_truth/flow_on`` (reliable); docs/bags.md
+describes it. Every session starts with still water (flow and fin stopped), marked by
+``flow_on`` false, so that the estimator's tare sees still water.
 """
 
 import json
@@ -15,6 +16,7 @@ from pathlib import Path
 import sys
 
 from lateral_line_estimator.bagio import STORAGES
+from lateral_line_estimator.layout import STATE_SPECS, STATES
 from lateral_line_estimator.recording import (DEFAULT_START_TIME_NS, record_bag,
                                               RecordSettings, truncated)
 from lateral_line_estimator.schedule import Schedule
@@ -35,9 +37,14 @@ def register(subparsers):
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--schedule', type=Path,
                         help='YAML schedule of held states (lateral_line_estimator.schedule)')
-    source.add_argument('--state', action='append', default=[], metavar='NAME=VALUE',
+    source.add_argument('--sweep', choices=STATES, metavar='NAME',
+                        help='step state NAME through its whole study grid, --step-s '
+                             f'each value (NAME in {STATES})')
+    parser.add_argument('--state', action='append', default=[], metavar='NAME=VALUE',
                         help='held relative state in SI units (m, rad, Hz), repeatable; '
-                             'the others stay nominal')
+                             'the others stay nominal (with --sweep: the held others)')
+    parser.add_argument('--step-s', type=float, default=10.0,
+                        help='seconds per value of --sweep')
     parser.add_argument('--duration', type=float, metavar='S',
                         help='total length in s including the lead-in (default: the '
                              f'schedule; with --state the lead-in + '
@@ -61,12 +68,21 @@ def register(subparsers):
 
 
 def session_schedule(args):
-    """Return the session's Schedule from ``--schedule`` or ``--state``, cut to ``--duration``."""
+    """Return the Schedule of ``--schedule``, ``--sweep`` or ``--state``, cut to length."""
     if args.schedule is not None:
+        if args.state:
+            raise ValueError('--state and --schedule exclude each other: the schedule '
+                             'sets every state')
         return truncated(Schedule.from_yaml(args.schedule), args.duration)
     if not args.lead_in_s > 0:
         raise ValueError(f'--lead-in-s must be positive (the tare needs still water), got '
                          f'{args.lead_in_s}')
+    if args.sweep is not None:
+        if not args.step_s > 0:
+            raise ValueError(f'--step-s must be positive, got {args.step_s}')
+        sweep = Schedule.sweep(args.sweep, STATE_SPECS[args.sweep].grid, args.step_s,
+                               lead_in_s=args.lead_in_s, base=parse_state(args.state))
+        return truncated(sweep, args.duration)
     duration = DEFAULT_STATE_DURATION_S if args.duration is None \
         else args.duration - args.lead_in_s
     if not duration > 0:
@@ -83,7 +99,7 @@ def run(args):
         raise ValueError(f'--start-time-s must be a time >= 0, got {args.start_time_s}')
     schedule = session_schedule(args)
     if schedule.segments[0].flow_on:
-        print(f'warning: {args.schedule} starts with the flow on: no still water for the '
+        print('warning: the schedule starts with the flow on: no still water for the '
               "estimator's tare", file=sys.stderr)
     settings = RecordSettings(
         rate_hz=args.rate_hz, seed=args.seed, storage=args.storage, namespace=args.namespace,
