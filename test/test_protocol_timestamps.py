@@ -1,5 +1,6 @@
 """Receive-time smoothing with the MCU clock: jitter removed, drift followed, wrap handled."""
 
+from hypothesis import given, settings, strategies as st
 from lateral_line_estimator.timestamps import StampSmoother
 import numpy as np
 
@@ -61,3 +62,18 @@ def test_stamps_never_run_ahead_of_receive_time():
     for k in range(1000):
         receive = k * 20_000_000 + int(rng.integers(0, 8_000_000))
         assert smoother.stamp(receive, k * 20000) <= receive
+
+
+@settings(max_examples=50, deadline=None, derandomize=True)
+@given(latencies_ms=st.lists(st.floats(0.0, 50.0), min_size=2, max_size=200),
+       start_us=st.integers(0, (1 << 32) - 1))
+def test_stamps_increase_and_trail_their_receive_time(latencies_ms, start_us):
+    smoother = StampSmoother()
+    stamps = []
+    receive = 0
+    for k, latency_ms in enumerate(latencies_ms):
+        # Frames arrive in order: a receive time never precedes the previous one.
+        receive = max(receive, 5_000_000_000 + k * 20_000_000 + int(latency_ms * 1e6))
+        stamps.append(smoother.stamp(receive, (start_us + 20000 * k) % (1 << 32)))
+        assert stamps[-1] <= receive + k
+    assert all(later > earlier for earlier, later in zip(stamps, stamps[1:]))

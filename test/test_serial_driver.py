@@ -2,6 +2,8 @@
 
 import os
 from pathlib import Path
+import subprocess
+import sys
 import threading
 import time
 import tty
@@ -245,3 +247,12 @@ def test_params_yaml_holds_every_parameter_with_its_default(graph):
     for name, _, _ in PARAMETERS:
         descriptor = driver.describe_parameter(name)
         assert descriptor.description and descriptor.read_only
+
+
+def test_node_process_refuses_a_bad_parameter_with_one_line():
+    result = subprocess.run(
+        [sys.executable, '-m', 'lateral_line_estimator.nodes.serial_driver', '--ros-args',
+         '-r', f'__ns:=/t{uuid.uuid4().hex[:12]}', '-p', 'timestamp_mode:=gps'],
+        capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1
+    assert 'timestamp_mode' in result.stderr and 'Traceback' not in result.stderr
