@@ -103,6 +103,9 @@ def test_every_frame_arrives_with_the_values_sent(graph, boards, tmp_path):  # n
     tick_error_s = np.abs(np.diff(stamps) - 0.02)
     assert np.mean(tick_error_s < 1e-4) > 0.9 and np.median(tick_error_s) < 1e-5
     assert values['crc_errors'] == '0' and values['dropped_frames'] == '0'
+    rates = [float(values_of(status)['frame_rate_hz']) for array in collector.diagnostics
+             for status in array.status if status.name.endswith('serial link')]
+    assert 45 < np.median([rate for rate in rates if rate > 0]) < 55
     # The board has exited: its pseudo-terminal is gone, which the driver reports.
     assert values['port_state'] == 'waiting for port'
 
