@@ -298,15 +298,11 @@ def add_bag_options(parser):
                              '(default: found from the topic names)')
 
 
-def _json_safe(value):
-    """Return ``value`` with NaN and inf turned into None (strict JSON)."""
-    if isinstance(value, dict):
-        return {key: _json_safe(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(item) for item in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+def _json_safe(results):
+    """Return {state: metrics} with undefined (NaN) metrics as None, for strict JSON."""
+    return {state: {key: None if isinstance(value, float) and math.isnan(value) else value
+                    for key, value in metrics.items()}
+            for state, metrics in results.items()}
 
 
 def _print_report(estimates, results, bundle, out):
