@@ -107,13 +107,15 @@ def build_parser():
     return parser
 
 
-def segments_forever(schedule):
-    """Yield ``(duration_s, state, flow_on)`` of the schedule, then hold the last forever."""
-    segment = None
-    for segment in schedule.segments:
-        yield segment.duration_s, segment.state, segment.flow_on
-    if segment is not None:
-        yield math.inf, segment.state, segment.flow_on
+def segments_forever(schedule, rate_hz):
+    """
+    Yield ``(samples, state, flow_on)`` per segment, then the last one held forever.
+
+    Sample counts come from ``Schedule.sample_counts``, so rounding never accumulates.
+    """
+    for segment, samples in zip(schedule.segments, schedule.sample_counts(rate_hz)):
+        yield samples, segment.state, segment.flow_on
+    yield math.inf, segment.state, segment.flow_on
 
 
 class FrameSource:
@@ -131,9 +133,9 @@ class FrameSource:
         if args.schedule is not None:
             schedule = Schedule.from_yaml(args.schedule)
         else:
-            schedule = Schedule.steady(parse_state(args.state), math.inf,
-                                       lead_in_s=args.lead_in_s)
-        self._segments = segments_forever(schedule)
+            # The state is held forever after the lead-in (see segments_forever).
+            schedule = Schedule.steady(parse_state(args.state), 0.0, lead_in_s=args.lead_in_s)
+        self._segments = segments_forever(schedule, args.rate_hz)
         self._segment_left = 0
         self._segment = None
         self._block = max(1, round(BLOCK_S * args.rate_hz))
@@ -148,10 +150,7 @@ class FrameSource:
     def _next_states(self):
         """Return (n, state, flow_on) of the next block, never across a segment end."""
         while self._segment_left <= 0:
-            duration_s, state, flow_on = next(self._segments)
-            self._segment = (state, flow_on)
-            self._segment_left = (math.inf if math.isinf(duration_s)
-                                  else round(duration_s * self.rate_hz))
+            self._segment_left, *self._segment = next(self._segments)
         n = int(min(self._block, self._segment_left))
         self._segment_left -= n
         return (n, *self._segment)

@@ -44,6 +44,16 @@ def test_capture_is_deterministic_and_carries_the_simulated_sensors(tmp_path):
     assert counters.crc_errors == 0 and counters.dropped_frames == 0
 
 
+def test_schedule_runs_then_holds_its_last_state(tmp_path):
+    schedule = tmp_path / 'schedule.yaml'
+    schedule.write_text('lead_in_s: 1.0\nsteps:\n  - {duration_s: 0.5, A: 0.5}\n')
+    frames, _, stats = capture(tmp_path, '--schedule', str(schedule), '--duration', '4')
+    assert len(frames) == 200 == stats['frames_sent']
+    p0 = np.array([f.pressure_pa[0] for f in frames], dtype=float)
+    # Still water for the lead-in, then the fin's wake for the rest of the run.
+    assert p0[100:].std() > 2 * p0[5:50].std()
+
+
 def test_csv_format_and_other_rate(tmp_path):
     frames, counters, stats = capture(tmp_path, '--duration', '1', '--rate-hz', '100',
                                       frame_format='csv')
