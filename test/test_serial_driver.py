@@ -9,9 +9,9 @@ import time
 import tty
 import uuid
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from lateral_line_estimator.layout import SENSOR_TOPICS
-from lateral_line_estimator.nodes.diagnostics import values_of
+from lateral_line_estimator.nodes.diagnostics import diagnostic_array, values_of
 from lateral_line_estimator.nodes.serial_driver import PARAMETERS, SerialDriverNode
 from lateral_line_estimator.protocol import encode, Frame
 import pytest
@@ -19,6 +19,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+import rclpy.time
 from sensor_msgs.msg import FluidPressure, Imu
 from std_msgs.msg import Float64MultiArray
 import yaml
@@ -256,3 +257,16 @@ def test_node_process_refuses_a_bad_parameter_with_one_line():
         capture_output=True, text=True, timeout=60)
     assert result.returncode == 1
     assert 'timestamp_mode' in result.stderr and 'Traceback' not in result.stderr
+
+
+def test_diagnostics_helper_builds_statuses_from_dicts():
+    stamp = rclpy.time.Time(nanoseconds=1_500_000_000).to_msg()
+    array = diagnostic_array(stamp, [
+        {'name': 'a', 'level': 'WARN', 'message': 'm', 'values': {'rate_hz': 49.98765432}},
+        {'name': 'b', 'level': 2, 'hardware_id': '/dev/x'}])
+    assert array.header.stamp.sec == 1 and array.header.stamp.nanosec == 500_000_000
+    first, second = array.status
+    assert first.level == DiagnosticStatus.WARN and values_of(first) == {'rate_hz': '49.9877'}
+    assert second.level == DiagnosticStatus.ERROR and second.hardware_id == '/dev/x'
+    with pytest.raises(KeyError):
+        diagnostic_array(stamp, [{'name': 'c', 'level': 'FINE'}])
