@@ -114,23 +114,28 @@ class Scoreboard:
             if math.isfinite(values[state]):
                 self._errors[state].append(abs(values[state] - getattr(segment.state, state)))
 
+    def header(self):
+        """Return the line that explains the live lines: states and their units."""
+        units = ', '.join(f'{state} {STATE_SPECS[state].report_unit}' for state in self.states)
+        return f'board time, then per state estimate(truth) in {units}; --- = not valid'
+
     def line(self):
         """Return the live line of the latest estimate, or a waiting note."""
         if self.latest is None:
             return 'waiting for estimates ...'
         time_s, segment, values = self.latest
         parts = [f'{time_s:6.1f} s']
-        if not segment.flow_on:
-            parts.append('still water (lead-in, tare)')
         for state in self.states:
             spec = STATE_SPECS[state]
             digits = DIGITS.get(spec.report_unit, 1)
             true = spec.to_report(getattr(segment.state, state))
             estimate = values[state]
-            shown = f'{spec.to_report(estimate):+7.{digits}f}' if math.isfinite(estimate) \
-                else '    ---'
-            parts.append(f'{state} {shown} (true {true:+.{digits}f}) {spec.report_unit}')
-        return ' | '.join(parts)
+            shown = f'{spec.to_report(estimate):+.{digits}f}' if math.isfinite(estimate) \
+                else '---'
+            parts.append(f'{state} {shown:>6}({true:+.{digits}f})')
+        if not segment.flow_on:
+            parts.append('still water: tare')
+        return '  '.join(parts)
 
     def table(self):
         """Return the mean absolute errors per state (report units) as a text table."""
@@ -194,7 +199,7 @@ def run(args):
                                        '--duration', str(duration_s)])
             scoreboard.board_start_ns = time.time_ns()
             print(f'virtual_stm32 on {board.log_text().split()[0]}, {duration_s:g} s at '
-                  f'{args.rate_hz:g} Hz (Ctrl-C ends early)', flush=True)
+                  f'{args.rate_hz:g} Hz (Ctrl-C ends early)\n{scoreboard.header()}', flush=True)
             while board.running():
                 time.sleep(args.print_period_s)
                 print(scoreboard.line(), flush=True)
