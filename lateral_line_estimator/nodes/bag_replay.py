@@ -33,6 +33,7 @@ from lateral_line_estimator.bagio import (BagReader, IMU_TOPIC, normalise_namesp
                                           playback_qos, PRESSURE_TOPICS, sensor_namespaces)
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -40,6 +41,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import QosDurability, QosReliability
 
 SENSOR_TOPICS = frozenset([*PRESSURE_TOPICS.values(), IMU_TOPIC])
+#: How long (s) the end of a replay waits for reliable subscribers to acknowledge.
+ACK_TIMEOUT_S = 5.0
 
 #: (name, default, description) of every parameter; config/params.yaml holds the defaults.
 PARAMETERS = (
@@ -159,6 +162,9 @@ class BagReplayNode(Node):
                 if self._stop.is_set() or not self.loop:
                     break
                 self.loops += 1
+            # Reliable subscribers get the end of the bag before the node exits.
+            for publisher in self._replay_publishers.values():
+                publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
             self.get_logger().info(
                 f'{self.bag_path}: published {sum(self.published.values())} messages on '
                 f'{len(self._replay_publishers)} topics')
