@@ -119,17 +119,17 @@ def estimator_options(parameters):
 
 
 def estimate_bag(bundle, bag_path, namespace=None, states=None, sync_timeout_s=0.1,
-                 sync_hold_frames=5, **estimator_options):
+                 sync_hold_frames=5, **options):
     """
     Run the estimator over a bag and return its :class:`BagEstimates`.
 
     ``namespace`` the robot namespace of the sensor topics (None: found from the
     names); ``states`` the states to estimate (default: all of the bundle's);
     ``sync_timeout_s``/``sync_hold_frames`` (the node's ``sync_*`` parameters) and
-    ``estimator_options`` (keyword arguments of :class:`OnlineEstimator`, see
+    ``options`` (keyword arguments of :class:`OnlineEstimator`, see
     :func:`estimator_options`) keep their defaults when not given.
     """
-    estimator = OnlineEstimator(bundle, states=states, **estimator_options)
+    estimator = OnlineEstimator(bundle, states=states, **options)
     sync = FrameSynchronizer(sync_timeout_s, sync_hold_frames)
     results, truth, flow_on = [], {}, {}
 
