@@ -54,9 +54,11 @@ def register(subparsers):
     parser.add_argument('--analysis', type=Path,
                         help='analysis.json of `lateral-line analyze`: the M_r sensors of '
                              'each state in rank order')
-    parser.add_argument('--sensors', action='append', default=[], metavar='STATE=S1,S2,...',
-                        help='sensors of one state in rank order, or "all" for the nine '
-                             '(overrides --analysis; repeatable)')
+    parser.add_argument('--sensors', action='append', default=[],
+                        metavar='STATE=S1,S2,...|all',
+                        help='sensors of one state in rank order, STATE=all for the nine, '
+                             'or "all" for the nine in every state (overrides --analysis; '
+                             'repeatable, later ones win)')
     parser.add_argument('--feature-set', action='append', default=[],
                         metavar='SET|STATE=SET',
                         help=f'feature set {FEATURE_SETS} of every state, or of one state; '
@@ -94,6 +96,10 @@ def sensor_selection(analysis_path, overrides, feature_sets):
                         'source': analysis_path.name, 'criterion': selection.criterion,
                         'm_r': selection.m_r, 'rule': selection.rule})
     for text in overrides:
+        if text == 'all':
+            chosen.update((state, (SENSORS, {'source': 'given', 'm_r': len(SENSORS)}))
+                          for state in feature_sets)
+            continue
         state, names = _state_option(text, '--sensors')
         sensors = SENSORS if names == 'all' else tuple(name.strip() for name in names.split(','))
         chosen[state] = (sensors, {'source': 'given', 'm_r': len(sensors)})
