@@ -196,8 +196,10 @@ class OnlineEstimator:
         self.aggregation_samples = int(aggregation_samples)
         self._models = {state: bundle.models[state] for state in self.states}
         self._pretreatment = StreamPretreatment(settings, geometry)
-        self._features = {state: StreamFeatures(model.features, settings.rate_hz)
-                          for state, model in self._models.items()}
+        # States with equal feature specs (the same set, sensors and window) share one
+        # stream: window features cost far more than the forests, so compute them once.
+        self._streams = {model.features: StreamFeatures(model.features, settings.rate_hz)
+                         for model in self._models.values()}
         self._aggregators = {state: PredictionAggregator(aggregation, self.aggregation_samples)
                              for state in self.states}
         self._sensor_indices = {state: np.array(model.features.sensor_indices)
@@ -245,7 +247,7 @@ class OnlineEstimator:
         self._restart_windows()
 
     def _restart_windows(self):
-        for stream in self._features.values():
+        for stream in self._streams.values():
             stream.reset()
         for aggregator in self._aggregators.values():
             aggregator.clear()
@@ -268,10 +270,11 @@ class OnlineEstimator:
             return EstimateSet(frame.stamp_ns, dict.fromkeys(
                 self.states, Estimate(math.nan, math.nan, flag)))
         imu = np.concatenate((frame.accel_mps2, frame.gyro_radps))
+        computed = {spec: stream.push(hpv, imu) for spec, stream in self._streams.items()}
         flags = {}
         features = {}
-        for state in self.states:
-            vector = self._features[state].push(hpv, imu)
+        for state, model in self._models.items():
+            vector = computed[model.features]
             if vector is None:
                 flags[state] = EstimateFlag.WARMING_UP
                 vector = self._no_features[state]
