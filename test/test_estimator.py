@@ -226,3 +226,21 @@ def test_node_parameters_translate_to_estimator_options(bundle):
                        'states': ('alpha',), 'max_gap_s': 1.0}
     estimator = OnlineEstimator(bundle, **options)
     assert estimator.states == ('alpha',) and estimator.settings.tare_samples == 30
+
+
+def test_states_with_equal_feature_specs_compute_their_features_once(
+        bundle, recording, monkeypatch):
+    from lateral_line_estimator import features
+    twin = dataclasses.replace(bundle.models['f'], state='A', unit='rad')
+    shared = dataclasses.replace(bundle, models={**bundle.models, 'A': twin})
+    calls = []
+    original = features.window_features
+    monkeypatch.setattr(features, 'window_features',
+                        lambda *args: calls.append(1) or original(*args))
+    estimator = OnlineEstimator(shared)
+    results = run(estimator, frames_of(recording))
+    # One call per frame for f and A together, one for alpha's sample features.
+    window_frames = len(recording) - TARE_SAMPLES - WARMUP['f']
+    assert len(calls) == window_frames + len(recording) - TARE_SAMPLES
+    last = results[-1].estimates
+    assert last['A'].value == last['f'].value and last['A'].valid
