@@ -7,7 +7,7 @@ ranked M_r sensors. Metrics are recorded both the study's way (in-sample) and ou
 (grouped cross-validation: whole recordings held out), in the state's SI unit.
 """
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from lateral_line_estimator.evaluation import regression_metrics
@@ -24,8 +24,8 @@ class ForestLimits:
     """
     Size limits of one random forest (sklearn's names; None = unlimited).
 
-    The study grew 500 full trees; those are about 1 GB for the largest experiment,
-    so the shipped bundle uses the limits chosen by the size study.
+    The study grew 500 full trees; the robot's bundle has a size budget, and
+    :mod:`lateral_line_estimator.size_study` measures what limits cost in accuracy.
     """
 
     n_estimators: int = 100
@@ -35,8 +35,7 @@ class ForestLimits:
 
     def to_dict(self):
         """Plain dict for the manifest."""
-        return {'n_estimators': self.n_estimators, 'max_leaf_nodes': self.max_leaf_nodes,
-                'max_depth': self.max_depth, 'min_samples_leaf': self.min_samples_leaf}
+        return asdict(self)
 
 
 def make_forest(n_features, limits=ForestLimits(), random_state=0, n_jobs=1):
