@@ -262,7 +262,7 @@ def goal_lines(results, soak):
 
 def build_parser():
     """Return the benchmark's argument parser."""
-    from lateral_line_estimator.system import default_models_dir
+    from lateral_line_estimator.nodes.estimator_node import default_models_dir
 
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip(),
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)

@@ -41,12 +41,22 @@ def _terminate_with_parent():
 
 
 def console_script(name):
-    """Return the path of the installed console script ``name`` (next to the interpreter)."""
-    path = Path(sys.executable).with_name(name)
-    if not path.exists():
-        raise FileNotFoundError(f'console script {name!r} not found at {path}; install the '
-                                f'package (pip install -e .) into this interpreter')
-    return path
+    """
+    Return the path of the installed console script ``name``.
+
+    A pip install (the venv) puts it next to the interpreter; colcon puts it in the
+    package's ``lib/<package>/`` of the install prefix, where ``ros2 run`` looks.
+    """
+    candidates = [Path(sys.executable).with_name(name)]
+    share = _share_or_source('')
+    if share.name == PACKAGE:
+        candidates.append(share.parents[1] / 'lib' / PACKAGE / name)
+    for path in candidates:
+        if path.exists():
+            return path
+    raise FileNotFoundError(f'console script {name!r} not found in '
+                            f'{[str(path.parent) for path in candidates]}; install the '
+                            f'package (pip install -e . or colcon build)')
 
 
 def _share_or_source(relative):
@@ -65,11 +75,6 @@ def _share_or_source(relative):
 def default_params_file():
     """Return the package's ``config/params.yaml`` (installed, or in the source tree)."""
     return _share_or_source('config/params.yaml')
-
-
-def default_models_dir():
-    """Return the shipped model bundle directory ``models/`` (installed, or source tree)."""
-    return _share_or_source('models')
 
 
 def ros_environment(domain_id, base=None):

@@ -22,8 +22,7 @@ import uuid
 from lateral_line_estimator.bundle import load_bundle
 from lateral_line_estimator.layout import STATE_SPECS, STATES
 from lateral_line_estimator.schedule import Schedule
-from lateral_line_estimator.system import (default_models_dir, default_params_file,
-                                           FollowerStack, ros_environment)
+from lateral_line_estimator.system import default_params_file, FollowerStack, ros_environment
 
 #: Seconds to wait for the nodes to come up (loading a big bundle takes a few).
 STARTUP_TIMEOUT_S = 60.0
@@ -43,10 +42,11 @@ def register(subparsers):
         description=__doc__.split('\n\n')[1],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument('--duration-s', type=float,
-                        help='board time to run, s, lead-in included (default: the whole '
-                             'schedule, 68 s; 20 is a quick run)')
-    parser.add_argument('--models', type=Path, default=default_models_dir(),
-                        help='model bundle directory')
+                        help='board time to run, s, lead-in included; None: the whole '
+                             'schedule (68 s); 20 is a quick run')
+    parser.add_argument('--models', type=Path,
+                        help="model bundle directory; None: the estimator's default, the "
+                             'shipped models/')
     parser.add_argument('--rate-hz', type=float, default=50.0, help='board frame rate, Hz')
     parser.add_argument('--schedule', type=Path, default=default_schedule_file(),
                         help='flume session YAML (lateral_line_estimator/schedule.py)')
@@ -166,7 +166,11 @@ def _wait_for_nodes(stack, monitor, namespace):
 
 def run(args):
     """Run the demo; return 0, or 1 if a child failed."""
-    bundle = load_bundle(args.models)
+    # Imported here: rclpy loads only for the demo, not for every lateral-line command.
+    from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
+    from lateral_line_estimator.nodes.estimator_node import default_models_dir
+
+    bundle = load_bundle(args.models or default_models_dir())
     schedule = Schedule.from_yaml(args.schedule)
     duration_s = schedule.duration_s if args.duration_s is None else args.duration_s
     states = [state for state in STATES if state in bundle.models]
@@ -175,9 +179,6 @@ def run(args):
     # The monitor below joins the same local domain as the children.
     os.environ.update({key: value for key, value in ros_environment(args.domain_id).items()
                        if key.startswith('ROS_')})
-    # Imported here: rclpy loads only for the demo, not for every lateral-line command.
-    from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
-
     # Ctrl-C and SIGTERM both end the demo through its clean-up, even when the shell
     # started it with SIGINT ignored (a background job).
     signal.signal(signal.SIGINT, signal.default_int_handler)
