@@ -20,7 +20,7 @@ import statistics
 from lateral_line_estimator.features import StreamFeatures
 from lateral_line_estimator.forest import ForestSet
 from lateral_line_estimator.frame_sync import SensorFrame
-from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.layout import SENSORS, STATES
 from lateral_line_estimator.pretreatment import SmoothingSettings, StreamPretreatment
 import numpy as np
 
@@ -198,23 +198,30 @@ class OnlineEstimator:
         self._pretreatment = StreamPretreatment(settings, geometry)
         # States with equal feature specs (the same set, sensors and window) share one
         # stream: window features cost far more than the forests, so compute them once.
-        self._streams = {model.features: StreamFeatures(model.features, settings.rate_hz)
-                         for model in self._models.values()}
+        specs = list(dict.fromkeys(model.features for model in self._models.values()))
+        self._streams = [StreamFeatures(spec, settings.rate_hz) for spec in specs]
+        self._stream_of = [specs.index(model.features) for model in self._models.values()]
         self._aggregators = {state: PredictionAggregator(aggregation, self.aggregation_samples)
                              for state in self.states}
-        self._sensor_indices = {state: np.array(model.features.sensor_indices)
-                                for state, model in self._models.items()}
+        # The checks run on all states' features at once, laid end to end: one numpy
+        # call each per frame instead of several per state.
+        sizes = [model.features.n_features for model in self._models.values()]
+        self._starts = np.cumsum([0] + sizes[:-1])
+        self._slices = [slice(start, start + size) for start, size in zip(self._starts, sizes)]
+        self._no_features = [np.full(size, np.nan) for size in sizes]
+        low, high = [], []
+        for model in self._models.values():
+            margin = range_margin * (model.feature_max - model.feature_min)
+            low.append(model.feature_min - margin)
+            high.append(model.feature_max + margin)
+        self._low, self._high = np.concatenate(low), np.concatenate(high)
+        self._uses_sensor = np.zeros((len(self.states), len(SENSORS)), dtype=bool)
+        for row, model in enumerate(self._models.values()):
+            self._uses_sensor[row, list(model.features.sensor_indices)] = True
         # Without the IMU the attitude correction is off, which every state's HPVs
         # need when it is on; otherwise only states with IMU features need it.
-        self._imu_optional = {
-            state: not (settings.hydrostatic_compensation or model.features.uses_imu)
-            for state, model in self._models.items()}
-        self._no_features = {state: np.full(model.features.n_features, np.nan)
-                             for state, model in self._models.items()}
-        self._ranges = {}
-        for state, model in self._models.items():
-            margin = range_margin * (model.feature_max - model.feature_min)
-            self._ranges[state] = (model.feature_min - margin, model.feature_max + margin)
+        self._needs_imu = np.array([settings.hydrostatic_compensation or model.features.uses_imu
+                                    for model in self._models.values()])
         self.predict = predictor or ForestSet(
             {state: model.forest for state, model in self._models.items()}).predict_one
         self.max_gap_ns = int(max_gap_s * 1e9)
@@ -222,7 +229,7 @@ class OnlineEstimator:
         self.gaps = 0
         self._last_stamp_ns = None
         #: The features (k,) each state was given in the last update (NaN when none).
-        self.last_features = dict(self._no_features)
+        self.last_features = dict(zip(self.states, self._no_features))
         if tare_at_start:
             self.request_tare()
 
@@ -247,7 +254,7 @@ class OnlineEstimator:
         self._restart_windows()
 
     def _restart_windows(self):
-        for stream in self._streams.values():
+        for stream in self._streams:
             stream.reset()
         for aggregator in self._aggregators.values():
             aggregator.clear()
@@ -265,38 +272,36 @@ class OnlineEstimator:
         hpv = self._pretreatment.push(frame.pressure_pa,
                                       frame.accel_mps2 if imu_present else None)
         if hpv is None:
-            self.last_features = self._no_features
+            self.last_features = dict(zip(self.states, self._no_features))
             flag = EstimateFlag.TARING if taring else EstimateFlag.NOT_TARED
             return EstimateSet(frame.stamp_ns, dict.fromkeys(
                 self.states, Estimate(math.nan, math.nan, flag)))
         imu = np.concatenate((frame.accel_mps2, frame.gyro_radps))
-        computed = {spec: stream.push(hpv, imu) for spec, stream in self._streams.items()}
-        flags = {}
-        features = {}
-        for state, model in self._models.items():
-            vector = computed[model.features]
-            if vector is None:
-                flags[state] = EstimateFlag.WARMING_UP
-                vector = self._no_features[state]
-            elif (np.isnan(frame.pressure_pa[self._sensor_indices[state]]).any()
-                  or not (imu_present or self._imu_optional[state])
-                  or not np.isfinite(vector).all()):
-                flags[state] = EstimateFlag.SENSOR_MISSING
-                self._aggregators[state].clear()
-            else:
-                low, high = self._ranges[state]
-                inside = (vector >= low).all() and (vector <= high).all()
-                flags[state] = EstimateFlag.NONE if inside else EstimateFlag.OUT_OF_RANGE
-            features[state] = vector
+        computed = [stream.push(hpv, imu) for stream in self._streams]
+        vectors = [computed[stream] for stream in self._stream_of]
+        joined = np.concatenate([self._no_features[row] if vector is None else vector
+                                 for row, vector in enumerate(vectors)])
+        missing = (self._uses_sensor & np.isnan(frame.pressure_pa)).any(axis=1)
+        if not imu_present:
+            missing |= self._needs_imu
+        missing |= ~np.logical_and.reduceat(np.isfinite(joined), self._starts)
+        with np.errstate(invalid='ignore'):
+            inside = np.logical_and.reduceat((joined >= self._low) & (joined <= self._high),
+                                             self._starts)
+        features = {state: joined[where] for state, where in zip(self.states, self._slices)}
         self.last_features = features
         # One pass over every state's trees; non-finite features give NaN, unused.
         predictions = self.predict(features)
         estimates = {}
-        for state in self.states:
-            if flags[state] in (EstimateFlag.NONE, EstimateFlag.OUT_OF_RANGE):
+        for row, state in enumerate(self.states):
+            if vectors[row] is None:
+                estimates[state] = Estimate(math.nan, math.nan, EstimateFlag.WARMING_UP)
+            elif missing[row]:
+                self._aggregators[state].clear()
+                estimates[state] = Estimate(math.nan, math.nan, EstimateFlag.SENSOR_MISSING)
+            else:
                 mean, std = predictions[state]
                 value, spread = self._aggregators[state].push(float(mean), float(std))
-                estimates[state] = Estimate(value, spread, flags[state])
-            else:
-                estimates[state] = Estimate(math.nan, math.nan, flags[state])
+                flag = EstimateFlag.NONE if inside[row] else EstimateFlag.OUT_OF_RANGE
+                estimates[state] = Estimate(value, spread, flag)
         return EstimateSet(frame.stamp_ns, estimates)
