@@ -198,8 +198,13 @@ def test_replay_into_the_estimator_node_equals_evaluate(graph, tmp_path_factory)
     print(f'{len(poses)} estimates compared, {damaged_frames} frames with dropped '
           f'messages, {counts.late_messages} late messages, {mismatched} mismatches')
     assert damaged_frames <= 0.02 * SWEEP_FRAMES
-    # A held reading reaches at most the smoothing, feature and aggregation windows.
-    assert mismatched <= damaged_frames * max(expected.settle_frames.values())
+    # A held pressure reaches the smoothing, feature and aggregation windows; a held IMU
+    # reading also the attitude low-pass, whose memory of it is below 1 % after 5 time
+    # constants (it decays, never exactly: so the bound, not equality, after a drop).
+    settings = load_bundle(bundle_dir).pretreatment
+    attitude_frames = round(5 * settings.attitude_tau_s * settings.rate_hz)
+    assert mismatched <= damaged_frames * (max(expected.settle_frames.values())
+                                           + attitude_frames)
     if damaged_frames == 0:
         assert mismatched == 0 and len(poses) == SWEEP_FRAMES
 
