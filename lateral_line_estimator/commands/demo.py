@@ -174,6 +174,10 @@ def run(args):
     schedule = Schedule.from_yaml(args.schedule)
     duration_s = schedule.duration_s if args.duration_s is None else args.duration_s
     states = [state for state in STATES if state in bundle.models]
+    if args.rate_hz != bundle.pretreatment.rate_hz:
+        print(f'warning: the bundle was trained at {bundle.pretreatment.rate_hz:g} Hz; at '
+              f'{args.rate_hz:g} Hz its smoothing and windows mean other things and the '
+              'estimates will be off', flush=True)
     scoreboard = Scoreboard(Truth(schedule), states, args.settle_s)
     namespace = f'/demo_{uuid.uuid4().hex[:8]}'
     # The monitor below joins the same local domain as the children.
