@@ -228,3 +228,8 @@ def test_the_default_bundle_is_the_installed_one_else_the_source_tree(tmp_path, 
     (index / 'lateral_line_estimator').write_text('')
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
     assert default_models_dir() == str(tmp_path / 'share' / 'lateral_line_estimator' / 'models')
+
+
+def test_a_negative_publish_rate_is_refused(graph, tmp_path_factory):
+    with pytest.raises(ValueError, match='publish_rate_hz must be >= 0'):
+        start_estimator(graph, small_bundle_dir(tmp_path_factory), publish_rate_hz=-1.0)

@@ -65,6 +65,11 @@ class EstimatorNode(Node):
     def __init__(self, **node_options):
         super().__init__('estimator', **node_options)
         value = self._declare_parameters()
+        if not value['publish_rate_hz'] >= 0:
+            raise ValueError(f"publish_rate_hz must be >= 0 Hz, got {value['publish_rate_hz']}")
+        if not value['diagnostics_period_s'] > 0:
+            raise ValueError('diagnostics_period_s must be > 0 s, got '
+                             f"{value['diagnostics_period_s']}")
         models_dir = value['models_dir'] or default_models_dir()
         self.bundle = load_bundle(models_dir, states=value['states'] or None)
         self.estimator = OnlineEstimator(self.bundle, **options_from_parameters(value))
