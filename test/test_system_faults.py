@@ -8,6 +8,7 @@ The test bundle estimates yaw (alpha, from P0, PL1, PR1, PL2, PR2) and the tail-
 frequency (f, from P0, PL1, PR1 over a 2 s window); PL2 feeds only alpha.
 """
 
+import json
 import os
 import shutil
 import subprocess
@@ -49,10 +50,12 @@ RUN_S = max(REPLUG_S, FLAGGED_S) + 6.0
 @pytest.fixture(scope='module')
 def followers(tmp_path_factory):
     """Run the four faulty followers once for the module; return them, stopped."""
-    runs = Followers(tmp_path_factory.mktemp('faults'), small_bundle_dir(tmp_path_factory),
-                     tuple(BOARDS))
+    work_dir = tmp_path_factory.mktemp('faults')
+    runs = Followers(work_dir, small_bundle_dir(tmp_path_factory), tuple(BOARDS))
+    runs.noisy_stats_path = work_dir / 'noisy_board_stats.json'
+    boards = dict(BOARDS, noisy=[*BOARDS['noisy'], '--stats', str(runs.noisy_stats_path)])
     try:
-        runs.start(BOARDS)
+        runs.start(boards)
         runs.run_for(RUN_S)
     finally:
         codes = runs.close()
@@ -92,10 +95,9 @@ def test_corrupted_bytes_keep_the_estimates_within_their_normal_error(followers)
     # Lost frames thin the stream; they must not make the estimates worse than usual.
     assert noisy < max(1.5 * clean, clean + np.radians(2.0)), (clean, noisy)
     assert np.nanmax(errors['noisy']) < np.nanmax(errors['clean']) + np.radians(5.0)
-    # The corruption really happened: the noisy stream lost frames, the clean one none.
-    counts = {name: len(followers.window(name, 'alpha', SETTLED_S, RUN_S - 1.0))
-              for name in ('clean', 'noisy')}
-    assert counts['noisy'] < 0.98 * counts['clean'], counts
+    # The corruption really happened: the board's own tally of what it spoiled.
+    stats = json.loads(followers.noisy_stats_path.read_text())
+    assert 0.02 < stats['corrupted_frames'] / stats['frames_generated'] < 0.1, stats
 
 
 def test_stuck_sensor_flags_its_states_and_the_others_keep_going(followers):
