@@ -91,3 +91,19 @@ def test_train_command_needs_sensors(study_dir, tmp_path, capsys):
     assert cli.main(['train', '--data', str(study_dir), '--out', str(tmp_path),
                      '--states', 'd']) == 1
     assert "no sensors for ['d']" in capsys.readouterr().err
+
+
+def test_train_on_the_joint_protocol(tmp_path):
+    data, out = tmp_path / 'data', tmp_path / 'models'
+    assert cli.main(['simulate', '--experiment', 'joint', '--out', str(data), '--imu',
+                     '--seed', '5', '--joint-recordings', '6', *SMALL]) == 0
+    assert cli.main(['train', '--data', str(data), '--out', str(out), '--protocol', 'joint',
+                     '--states', 'alpha', 'gamma', '--sensors', 'all', '--feature-set',
+                     'gamma=window+imu', '--window-s', '1.0', '--n-estimators', '5',
+                     '--cv-splits', '2']) == 0
+    bundle = load_bundle(out)
+    assert list(bundle.models) == ['alpha', 'gamma']
+    for model in bundle.models.values():
+        assert model.dataset['file'] == 'joint.csv' and model.dataset['recordings'] == 6
+        assert model.metrics['grouped_cv']['n_splits'] == 2
+    assert bundle.models['gamma'].features.feature_set == 'window+imu'

@@ -1,7 +1,8 @@
 """
 ``lateral-line train``: one random forest per state on its ranked sensors, as a bundle.
 
-Each state's model is trained on ``DATA/<state>.csv`` on the state's M_r sensors, taken
+Each state's model is trained on ``DATA/<state>.csv`` (or with ``--protocol joint`` on
+``DATA/joint.csv``, where all states vary at once) on the state's M_r sensors, taken
 from the analysis (``--analysis REPORT/analysis.json``) or given (``--sensors``), and
 the bundle (manifest.json + <state>.npz) is written to ``--out``.
 """
@@ -51,6 +52,10 @@ def register(subparsers):
     parser.add_argument('--out', required=True, type=Path, help='bundle directory to write')
     parser.add_argument('--states', nargs='+', choices=STATES, default=list(STATES),
                         metavar='STATE', help=f'states to train (default: all of {STATES})')
+    parser.add_argument('--protocol', choices=('study', 'joint'), default='study',
+                        help='train each state on its experiment file <state>.csv (study, '
+                             'the others nominal) or every state on joint.csv (all vary at '
+                             'once; default: %(default)s)')
     parser.add_argument('--analysis', type=Path,
                         help='analysis.json of `lateral-line analyze`: the M_r sensors of '
                              'each state in rank order')
@@ -119,9 +124,10 @@ def run(args):
                           min_samples_leaf=args.min_samples_leaf)
     models = {}
     pretreatment = metadata = None
+    joint = read_dataset(args.data / 'joint.csv') if args.protocol == 'joint' else None
     for state in tqdm(args.states, desc='train', unit='state'):
-        path = state_file(args.data, state)
-        dataset = read_dataset(path)
+        dataset = joint if joint is not None else read_dataset(state_file(args.data, state))
+        path = dataset.path
         if pretreatment is None:
             pretreatment, metadata = pretreatment_of(dataset.metadata), dataset.metadata
         sensors, selection = chosen[state]
