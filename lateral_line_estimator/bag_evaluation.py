@@ -23,11 +23,11 @@ import math
 from pathlib import Path
 
 from lateral_line_estimator.bagio import absolute_topic, BagReader, GROUND_TRUTH_TOPIC
-from lateral_line_estimator.estimator import EstimateFlag, OnlineEstimator
+from lateral_line_estimator.estimator import (EstimateFlag, OnlineEstimator,
+                                              options_from_parameters)
 from lateral_line_estimator.evaluation import regression_metrics
 from lateral_line_estimator.frame_sync import FrameSynchronizer
 from lateral_line_estimator.layout import STATE_SPECS, STATES
-from lateral_line_estimator.pretreatment import SmoothingSettings
 import numpy as np
 import yaml
 
@@ -102,17 +102,13 @@ def estimator_options(parameters):
     """
     Return (OnlineEstimator keyword arguments, FrameSynchronizer arguments) of node parameters.
 
-    The same translation as the estimator node's: ``tare_samples`` 0 and
-    ``smoothing_sigma_s`` 0 mean the bundle's; parameters not given keep the defaults.
+    The estimator's arguments are the node's own translation,
+    :func:`estimator.options_from_parameters`, without ``states``: those are the
+    evaluated bundle's (``lateral-line evaluate --states``). Parameters not given keep
+    the defaults.
     """
-    options = {key: parameters[key] for key in
-               ('aggregation', 'aggregation_samples', 'hydrostatic_compensation',
-                'range_margin') if key in parameters}
-    if parameters.get('tare_samples'):
-        options['tare_samples'] = int(parameters['tare_samples'])
-    if parameters.get('smoothing_sigma_s', 0.0) > 0:
-        options['smoothing'] = SmoothingSettings(
-            parameters['smoothing_sigma_s'], parameters.get('smoothing_width_sigmas', 3.0))
+    options = options_from_parameters(parameters)
+    options.pop('states', None)
     sync = {key: parameters[key] for key in ('sync_timeout_s', 'sync_hold_frames')
             if key in parameters}
     return options, sync
