@@ -31,10 +31,10 @@ import time
 
 from lateral_line_estimator.bagio import (BagReader, IMU_TOPIC, normalise_namespace,
                                           playback_qos, PRESSURE_TOPICS, sensor_namespaces)
+from lateral_line_estimator.nodes.run import run_node
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -199,25 +199,17 @@ class BagReplayNode(Node):
         super().destroy_node()
 
 
+def play(node):
+    """Start the replay and spin until it is done (a ``run_node`` spin)."""
+    node.start()
+    while rclpy.ok() and not node.finished.is_set():
+        rclpy.spin_once(node, timeout_sec=0.1)
+
+
 def main(args=None):
     """Replay the bag until it ends (or SIGINT with ``loop``); a bad parameter exits with 1."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = BagReplayNode()
-        node.start()
-        while rclpy.ok() and not node.finished.is_set():
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (OSError, ValueError) as error:
-        print(f'bag_replay: {error}', file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('bag_replay', BagReplayNode, args, errors=(OSError, ValueError),
+                    spin=play)
 
 
 if __name__ == '__main__':

@@ -25,9 +25,9 @@ from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array
 from lateral_line_estimator.nodes.estimate_messages import (relative_pose_message,
                                                             relative_states_message)
+from lateral_line_estimator.nodes.run import run_node
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -207,24 +207,14 @@ class EstimatorNode(Node):
             diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
 
+def _report_fatal(error):
+    rclpy.logging.get_logger('estimator').fatal(f'cannot start: {error}')
+
+
 def main(args=None):
     """Run the estimator node; a bad bundle or parameter exits with code 1 and one message."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = EstimatorNode()
-        rclpy.spin(node)
-    except (BundleError, ValueError) as error:
-        logger = rclpy.logging.get_logger('estimator')
-        logger.fatal(f'cannot start: {error}')
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('estimator', EstimatorNode, args, errors=(BundleError, ValueError),
+                    report=_report_fatal)
 
 
 if __name__ == '__main__':

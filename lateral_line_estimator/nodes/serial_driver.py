@@ -17,11 +17,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array
 from lateral_line_estimator.nodes.driver_messages import DriverMessages
+from lateral_line_estimator.nodes.run import run_node
 from lateral_line_estimator.readings import DEFAULT_PRESSURE_VARIANCE_PA2
 from lateral_line_estimator.serial_link import LinkSettings, PORT_OPEN, SerialLink
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 import rclpy.time
@@ -184,21 +184,7 @@ def driver_statuses(node_name, status, previous, now):
 
 def main(args=None):
     """Run the serial driver until SIGINT or SIGTERM; a bad parameter exits with code 1."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SerialDriverNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as error:
-        print(f'serial_driver: {error}', file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('serial_driver', SerialDriverNode, args)
 
 
 if __name__ == '__main__':

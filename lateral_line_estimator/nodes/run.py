@@ -1,0 +1,42 @@
+"""
+The start-up and shutdown every node's ``main`` shares: init, run, clean exit, exit code.
+
+``rclpy.init`` installs rclpy's SIGINT and SIGTERM handlers, so both end a node like
+Ctrl-C does: a clean shutdown and exit code 0. An error the node raises while it is
+built or run exits with code 1 after one message.
+"""
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+
+def run_node(name, node_factory, args=None, errors=(ValueError,), report=None,
+             spin=rclpy.spin):
+    """
+    Run one node from ``rclpy.init(args=args)`` to shutdown; return the exit code.
+
+    ``node_factory()`` builds the node, then ``spin(node)`` runs it until it returns or
+    SIGINT/SIGTERM arrives (exit code 0). An exception in ``errors`` raised by either
+    goes to ``report(error)`` (default: ``<name>: <error>`` printed to standard error)
+    and gives exit code 1. In every case the node is destroyed and rclpy shut down.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except errors as error:
+        if report is None:
+            print(f'{name}: {error}', file=sys.stderr)
+        else:
+            report(error)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
