@@ -2,10 +2,11 @@
 Simulated flume sessions recorded as bags, through the path the robot's bytes take.
 
 Each sample of :class:`~lateral_line_estimator.sim.FlumeSimulator` becomes the board's
-:class:`~lateral_line_estimator.protocol.Frame` (as the virtual STM32 builds it), is
-encoded to the binary wire format, parsed back by the driver's parser, judged by the
-driver's :func:`~lateral_line_estimator.readings.readings_from_frame` (with stuck
-detection) and stamped by the driver's :class:`StampSmoother` from a receive time one
+:class:`~lateral_line_estimator.protocol.Frame` (built by the virtual STM32's
+:func:`~lateral_line_estimator.virtual_board.board_frames`), is encoded to the binary
+wire format, parsed back by the driver's parser, judged by the driver's
+:func:`~lateral_line_estimator.readings.readings_from_frame` (with stuck detection)
+and stamped by the driver's :class:`StampSmoother` from a receive time one
 frame transfer after the sample. The messages follow the driver's rules
 (``nodes/driver_messages.py``: withheld pressures publish nothing, an invalid IMU
 publishes nothing) and are written to the bag at their stamp, with the ground truth of
@@ -24,12 +25,13 @@ from lateral_line_estimator.bagio import (BagWriter, FLOW_ON_TOPIC, GROUND_TRUTH
                                           IMU_TOPIC, PRESSURE_TOPICS, RECORDED_TOPICS,
                                           relative_states_message, TYPESTORE)
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS, STATES
-from lateral_line_estimator.protocol import BinaryFrameParser, encode_binary, Frame
+from lateral_line_estimator.protocol import BinaryFrameParser, encode_binary
 from lateral_line_estimator.readings import (DEFAULT_PRESSURE_VARIANCE_PA2,
                                              readings_from_frame, StuckSensorDetector)
 from lateral_line_estimator.schedule import Schedule, Segment
 from lateral_line_estimator.sim import FlumeSimulator, SimConfig
 from lateral_line_estimator.timestamps import StampSmoother
+from lateral_line_estimator.virtual_board import board_frames
 import numpy as np
 
 #: Stamp of a recording's first sample by default: 2026-01-01T00:00:00Z, in ns. A fixed
@@ -84,14 +86,6 @@ def truncated(schedule, duration_s):
         segments.append(Segment(last.duration_s + duration_s - elapsed, last.state,
                                 last.flow_on))
     return Schedule(tuple(segments))
-
-
-def board_frames(recording, rate_hz):
-    """Return the board's Frames of a simulated Recording, sample ``i`` as sequence ``i``."""
-    return [Frame(index & 0xFFFF, round(index * 1e6 / rate_hz) & 0xFFFFFFFF,
-                  tuple(recording.pressure_pa[index]), tuple(recording.temperature_c[index]),
-                  tuple(recording.accel_mps2[index]), tuple(recording.gyro_radps[index]))
-            for index in range(len(recording))]
 
 
 def _time(stamp_ns):

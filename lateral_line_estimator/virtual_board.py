@@ -118,6 +118,26 @@ def segments_forever(schedule, rate_hz):
     yield math.inf, segment.state, segment.flow_on
 
 
+def board_frames(recording, rate_hz, first_index=0, pressure_pa=None, status=0):
+    """
+    Return the board's :class:`Frame` of each sample of a simulated Recording.
+
+    Sample ``i`` is the board's frame ``first_index + i``: its sequence number and MCU
+    clock (us) count from the board's first frame, wrapped as on the wire.
+    ``pressure_pa`` (n, 9) replaces the recording's pressures (stuck sensors);
+    ``status`` is every frame's status bits.
+    """
+    pressure_pa = recording.pressure_pa if pressure_pa is None else pressure_pa
+    frames = []
+    for row in range(len(recording)):
+        index = first_index + row
+        frames.append(Frame(
+            index & 0xFFFF, round(index * 1e6 / rate_hz) & 0xFFFFFFFF,
+            tuple(pressure_pa[row]), tuple(recording.temperature_c[row]),
+            tuple(recording.accel_mps2[row]), tuple(recording.gyro_radps[row]), status))
+    return frames
+
+
 class FrameSource:
     """
     Generate the board's frames from the simulator, block by block, without faults.
@@ -167,14 +187,7 @@ class FrameSource:
                     if self._stuck_values is None:
                         self._stuck_values = pressures[row, self._stuck].copy()
                     pressures[row, self._stuck] = self._stuck_values
-        frames = []
-        for row in range(n):
-            index = self._count + row
-            frames.append(Frame(
-                index & 0xFFFF, round(index * 1e6 / self.rate_hz) & 0xFFFFFFFF,
-                tuple(pressures[row]), tuple(recording.temperature_c[row]),
-                tuple(recording.accel_mps2[row]), tuple(recording.gyro_radps[row]),
-                self._status))
+        frames = board_frames(recording, self.rate_hz, self._count, pressures, self._status)
         self._count += n
         return frames
 
