@@ -17,7 +17,8 @@ sensor topics is found from the topic names unless given, and ground truth is op
 
 from dataclasses import dataclass
 
-from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS, STATE_SPECS, STATES
+from lateral_line_estimator.layout import (RELATIVE_STATES_LABELS, SENSOR_TOPICS, SENSORS,
+                                           STATES)
 import numpy as np
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
@@ -41,10 +42,8 @@ IMU = 'sensor_msgs/msg/Imu'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 BOOL = 'std_msgs/msg/Bool'
 
-#: Labels of the two layout dimensions of ``relative_states`` (and of its ground truth):
-#: ``value,std`` (size 2) and the state names with their units (size 7).
-QUANTITY_LABEL = 'value,std'
-STATES_LABEL = ','.join(f'{name}[{STATE_SPECS[name].unit}]' for name in STATES)
+#: Labels of the two layout dimensions of ``relative_states`` (and of its ground truth).
+QUANTITY_LABEL, STATES_LABEL = RELATIVE_STATES_LABELS
 
 _INFINITE = QosTime(0, 0)
 #: rclpy's ``qos_profile_sensor_data``: what the driver offers on the sensor topics.

@@ -69,6 +69,12 @@ STATE_SPECS = {
     )
 }
 
+#: Labels of the two layout dimensions of ``relative_states`` (the estimator's topic and
+#: its ground truth in bags): ``value,std`` (size 2), then the state names with their
+#: units (size 7).
+RELATIVE_STATES_LABELS = ('value,std',
+                          ','.join(f'{name}[{STATE_SPECS[name].unit}]' for name in STATES))
+
 
 @dataclass(frozen=True)
 class RelativeState:

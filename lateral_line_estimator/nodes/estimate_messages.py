@@ -20,7 +20,7 @@ valid estimate (that axis then reads 0 in the pose). The pose never carries NaN 
 import math
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from lateral_line_estimator.layout import STATE_SPECS, STATES
+from lateral_line_estimator.layout import RELATIVE_STATES_LABELS, STATES
 import numpy as np
 from scipy.spatial.transform import Rotation
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -29,8 +29,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 UNOBSERVED_VARIANCE = 1e6
 
 #: Labels of the two ``relative_states`` layout dimensions.
-QUANTITY_LABEL = 'value,std'
-STATES_LABEL = ','.join(f'{name}[{STATE_SPECS[name].unit}]' for name in STATES)
+QUANTITY_LABEL, STATES_LABEL = RELATIVE_STATES_LABELS
 
 #: The pose axis (index into x, y, z, rot x, rot y, rot z) each state observes.
 POSE_AXIS = {'d': 2, 'gamma': 3, 'beta': 4, 'alpha': 5}
