@@ -13,11 +13,11 @@ process subscribes to the estimator's ``relative_pose``.
 
 Latency is measured from the moment a frame's bytes have been written to the
 pseudo-terminal to the moment its estimate reaches this process's subscription. The
-board is the real ``virtual_stm32`` run here with its terminal's ``write`` timed
-(``timed-board`` mode, system clock): it logs every frame's sequence number and send
-time. An estimate carries its frame's stamp, which the driver derives from the board's
-MCU clock (``mcu_time + the smallest latency seen``), so ``round((stamp - board start) /
-period)`` is the frame's index whatever the delivery jitter. Frames dropped are frames
+board is the real ``virtual_stm32``; its ``--send-log`` gives every frame's sequence
+number and the system time its bytes were written. An estimate carries its frame's
+stamp, which the driver derives from the board's MCU clock (``mcu_time + the smallest
+latency seen``), so ``round((stamp - board start) / period)`` is the frame's index
+whatever the delivery jitter. Frames dropped are frames
 the board sent in the measuring window whose estimate never arrived. CPU per node is
 user + system time (psutil) over the window, as a share of one core; RSS is sampled
 every second, and the soak (``--minutes N`` at ``--soak-rate-hz``) fits a line to the
@@ -53,39 +53,11 @@ WARMUP_S = 5.0
 IN_FLIGHT_S = 1.0
 
 
-def timed_board(send_log, board_argv):
-    """
-    Run ``virtual_stm32`` with each frame's send time logged to ``send_log`` (.npy).
-
-    The board's pseudo-terminal class is replaced by a subclass whose ``write`` notes the
-    system time as it writes a whole frame (the write to a pseudo-terminal does not
-    block); nothing else changes. The log is
-    written when the board exits (SIGINT or ``--duration``): rows (seq, send ns).
-    """
-    from lateral_line_estimator import virtual_board
-    from lateral_line_estimator.protocol import make_parser
-
-    sends = []
-
-    class TimedTerminal(virtual_board.PseudoTerminal):
-        def __init__(self, link=None):
-            super().__init__(link)
-            self._parser = make_parser()
-
-        def write(self, data):
-            # Taken before the call: a board descheduled right after its write would
-            # otherwise log a send time later than the estimate's arrival.
-            sent_ns = time.time_ns()
-            written = super().write(data)
-            if written == len(data):
-                sends.extend((frame.seq, sent_ns) for frame in self._parser.feed(data))
-            return written
-
-    virtual_board.PseudoTerminal = TimedTerminal
-    try:
-        return virtual_board.main(board_argv)
-    finally:
-        np.save(send_log, np.array(sends, dtype=np.int64).reshape(-1, 2))
+def read_send_log(path):
+    """Return the rows (seq, send ns) of a ``virtual_stm32 --send-log`` file."""
+    with open(path, encoding='ascii') as stream:
+        rows = [line.split() for line in stream if line.strip()]
+    return np.array(rows, dtype=np.int64).reshape(-1, 2)
 
 
 def unwrap_seq(seq):
@@ -171,7 +143,7 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
     stack = FollowerStack(namespace, work_dir, domain_id, models_dir)
     monitor = EstimateMonitor([namespace],
                               on_pose=lambda _, receive, stamp: poses.append((receive, stamp)))
-    send_log = Path(work_dir) / 'sends.npy'
+    send_log = Path(work_dir) / 'sends.txt'
     rss_times, rss_rows = [], []
     try:
         stack.start_nodes()
@@ -181,8 +153,7 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
                 raise RuntimeError(f'the nodes did not come up: {stack.failed()}')
             time.sleep(0.05)
         stack.start_board(['--state', 'alpha=0.35', '--rate-hz', str(rate_hz),
-                           '--lead-in-s', '3'],
-                          command=[sys.executable, __file__, 'timed-board', str(send_log)])
+                           '--lead-in-s', '3', '--send-log', str(send_log)])
         processes = sample_processes(stack)
         while not poses:
             if stack.failed() or time.monotonic() > deadline:
@@ -204,7 +175,7 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
         stack.stop()
         monitor.close()
     poses = np.array(poses, dtype=np.int64).reshape(-1, 2)
-    figures = frame_figures(np.load(send_log), poses, rate_hz, start_ns,
+    figures = frame_figures(read_send_log(send_log), poses, rate_hz, start_ns,
                             end_ns - int(IN_FLIGHT_S * 1e9))
     keep = np.array(rss_times) >= soak_skip_s
     rss = {name: np.array([row[name] for row in rss_rows]) for name in PROCESSES}
@@ -215,7 +186,7 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
         'cpu_percent': {name: 100.0 * (cpu_after[name] - cpu_before[name]) / elapsed
                         for name in PROCESSES},
         'rss_mb': {name: float(values[-1]) for name, values in rss.items()},
-        # The board keeps its send log in memory: its growth says nothing.
+        # The goal is the nodes'; the board is measured for reference only.
         'rss_growth_mb_per_h': {name: growth_mb_per_h(np.array(rss_times)[keep],
                                                       rss[name][keep])
                                 for name in NODES},
@@ -317,6 +288,4 @@ def main(argv=None):
 
 
 if __name__ == '__main__':
-    if len(sys.argv) > 1 and sys.argv[1] == 'timed-board':
-        sys.exit(timed_board(sys.argv[2], sys.argv[3:]))
     sys.exit(main())

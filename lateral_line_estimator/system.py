@@ -205,16 +205,15 @@ class FollowerStack:
                 self._start('estimator', node_command(
                     'estimator', self.namespace, self.params_file, self.estimator_parameters)))
 
-    def start_board(self, options, command=None, wait_s=10.0):
+    def start_board(self, options, wait_s=10.0):
         """
         Start the board with ``options`` (``virtual_stm32`` arguments) on the stack's link.
 
-        ``command`` replaces the ``virtual_stm32`` script (the benchmark's timed board).
         With ``wait_s`` > 0, return once its pseudo-terminal exists (the first line it
         prints); with 0 at once, and :meth:`board_started` tells.
         """
-        command = list(command or [console_script('virtual_stm32')])
-        board = self._start('board', [*command, '--link', str(self.link), *options])
+        board = self._start('board', [console_script('virtual_stm32'), '--link',
+                                      str(self.link), *options])
         deadline = time.monotonic() + wait_s
         while wait_s > 0 and not self.board_started():
             if time.monotonic() > deadline:

@@ -11,7 +11,8 @@ output (and, with ``--link``, a symlink kept pointing at it). With ``--output FI
 Faults for testing the driver: flipped bytes, dropped frames, garbage bursts, an
 unplugged cable (the pseudo-terminal closed and re-created), a stuck sensor and a
 sensor flagged invalid. ``--stats FILE`` writes at exit a JSON summary of what was
-sent and injected, with the sequence numbers of the faulted frames.
+sent and injected, with the sequence numbers of the faulted frames; ``--send-log FILE``
+logs every frame sent whole with the wall time of its write (for latency measurements).
 
 Like a UART with nothing on the other end, the board sends into the void while no
 program holds the pseudo-terminal open: such frames are counted, not queued, so a
@@ -83,6 +84,11 @@ def build_parser():
     parser.add_argument('--sent-log', type=Path,
                         help='also write every generated frame, before faults, to this '
                              'binary capture (what tests compare the received values with)')
+    parser.add_argument('--send-log', type=Path,
+                        help='text log of the frames sent whole (not dropped, unheard, '
+                             'truncated or unplugged), one line each: the sequence number '
+                             'and the wall time its bytes were written, ns since the Unix '
+                             'epoch')
     faults = parser.add_argument_group('faults')
     faults.add_argument('--corrupt-byte-rate', type=float, default=0.0,
                         help='fraction of bytes flipped')
@@ -322,6 +328,7 @@ def run(args, stop):
     faults = FaultInjector(args)
     stats = faults.stats
     sent_log = open(args.sent_log, 'wb') if args.sent_log else None
+    send_log = open(args.send_log, 'w', encoding='ascii') if args.send_log else None
     capture = open(args.output, 'wb') if args.output else None
     terminal = None
     if capture is None:
@@ -347,21 +354,27 @@ def run(args, stop):
                         terminal.close()
                         stats['unplugs'] += 1
                     stats['frames_unplugged'] += 1
-                elif capture is not None:
-                    capture.write(wire)
-                    if carries_frame:
-                        faults.sent(frame)
-                else:
+                    continue
+                if terminal is not None:
                     if terminal.master is None:
                         terminal.create()
                     if not terminal.listened():
                         stats['frames_unheard'] += 1
-                    elif terminal.write(wire) < len(wire):
-                        stats['frames_truncated'] += 1
-                    elif carries_frame:
-                        faults.sent(frame)
+                        continue
+                # Taken before the write: a board descheduled right after it would
+                # otherwise log a send time later than the frame's arrival.
+                sent_ns = time.time_ns()
+                if capture is not None:
+                    capture.write(wire)
+                elif terminal.write(wire) < len(wire):
+                    stats['frames_truncated'] += 1
+                    continue
+                if carries_frame:
+                    faults.sent(frame)
+                    if send_log is not None:
+                        send_log.write(f'{frame.seq} {sent_ns}\n')
     finally:
-        for handle in (sent_log, capture):
+        for handle in (sent_log, send_log, capture):
             if handle is not None:
                 handle.close()
         if terminal is not None:

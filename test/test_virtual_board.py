@@ -93,6 +93,19 @@ def test_unplug_in_a_capture_leaves_a_gap(tmp_path):
     assert counters.sequence_gaps == 1 and counters.dropped_frames == 25
 
 
+def test_send_log_holds_every_frame_sent_whole_with_its_write_time(tmp_path):
+    log = tmp_path / 'sends.txt'
+    before_ns = time.time_ns()
+    frames, _, stats = capture(tmp_path, '--duration', '2', '--drop-frame-rate', '0.1',
+                               '--seed', '2', '--send-log', str(log))
+    after_ns = time.time_ns()
+    rows = np.loadtxt(log, dtype=np.int64, ndmin=2)
+    assert stats['dropped_frames'] > 0
+    assert list(rows[:, 0]) == [f.seq for f in frames] and len(rows) == stats['frames_sent']
+    assert np.all(np.diff(rows[:, 1]) >= 0)
+    assert before_ns <= rows[0, 1] and rows[-1, 1] <= after_ns
+
+
 def test_state_argument_is_checked():
     assert parse_state(['alpha=0.5', 'd=-0.03']).alpha == 0.5
     with pytest.raises(ValueError, match='NAME=VALUE'):
