@@ -111,7 +111,7 @@ def plot_curves(curves, path):
     """Write grouped-CV R^2 against forest size (MB, log) per state and leaf limit."""
     import matplotlib
     matplotlib.use('Agg')
-    from matplotlib import pyplot
+    from matplotlib import pyplot, ticker
 
     states = list(curves)
     figure, axes = pyplot.subplots(1, len(states), figsize=(4.2 * len(states), 3.8),
@@ -128,6 +128,8 @@ def plot_curves(curves, path):
                 axis.annotate(str(row['n_estimators']), (row['size_mb'], row['r2']),
                               fontsize=7, textcoords='offset points', xytext=(3, -8))
         axis.set_xscale('log')
+        # Minor log ticks label every 2..9 x 10^k and overlap; the major ones suffice.
+        axis.xaxis.set_minor_formatter(ticker.NullFormatter())
         axis.set_xlabel('forest file size (MB, compressed .npz)')
         axis.set_ylabel('grouped-CV R^2')
         axis.set_title(f'{state} (labels: trees)')
