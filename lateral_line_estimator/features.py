@@ -157,6 +157,19 @@ def _sinusoid_bases(count, rate_hz):
     return bases, np.linalg.pinv(bases)
 
 
+@functools.lru_cache(maxsize=8)
+def _sinusoid_projection(count, rate_hz):
+    """
+    Return the stacked pseudo-inverses (2F, N) and the bases' Gram matrices (F, 2, 2).
+
+    With them one fit is a single 2-D matrix product, and the variance a frequency
+    explains is ``c' G c`` per column, without forming the fitted (F, N, m) signals.
+    """
+    bases, inverses = _sinusoid_bases(count, rate_hz)
+    gram = np.einsum('fni,fnj->fij', bases, bases)
+    return np.ascontiguousarray(inverses.reshape(-1, count)), gram
+
+
 def _wake_sinusoid(centred, rate_hz):
     """
     Fit one sinusoid, common frequency, to every column of a mean-free window.
@@ -168,10 +181,12 @@ def _wake_sinusoid(centred, rate_hz):
     columns = centred.shape[1]
     if not np.isfinite(centred).all():
         return math.nan, np.full(columns, math.nan), np.full(columns, math.nan)
-    bases, inverses = _sinusoid_bases(len(centred), rate_hz)
-    coefficients = inverses @ centred
-    fitted = bases @ coefficients
-    explained = (fitted * fitted).sum(axis=(1, 2))
+    inverses, gram = _sinusoid_projection(len(centred), rate_hz)
+    coefficients = (inverses @ centred).reshape(len(gram), 2, columns)
+    cosine, sine = coefficients[:, 0], coefficients[:, 1]
+    explained = (gram[:, 0, 0, None] * cosine * cosine
+                 + 2.0 * gram[:, 0, 1, None] * cosine * sine
+                 + gram[:, 1, 1, None] * sine * sine).sum(axis=1)
     best = int(np.argmax(explained))
     step = FREQUENCY_GRID_HZ[1] - FREQUENCY_GRID_HZ[0]
     offset = _peak_offset(*explained[best - 1:best + 2]) \
