@@ -468,12 +468,12 @@ class _LevelEvaluator:
                     if rows > 1 else None)
         leaves, active = None, None
         for level in range(1, self.depth + 1):
-            words = np.take(self.records, node).view(np.int32)
+            words = self.records.take(node).view(np.int32)
             column = words[_FEATURE::_RECORD_WORDS]
             if row_base is not None:
                 column = column + row_base
             threshold = words[_THRESHOLD::_RECORD_WORDS].view(np.float32)
-            step = words[_FIRST_CHILD::_RECORD_WORDS] + (np.take(inputs, column) > threshold)
+            step = words[_FIRST_CHILD::_RECORD_WORDS] + (inputs.take(column) > threshold)
             if level % _CHECK_EVERY == 0 and level < self.depth:
                 settled = step == node
                 n_settled = np.count_nonzero(settled)
