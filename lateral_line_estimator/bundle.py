@@ -101,6 +101,7 @@ def _state_entry(model, file_name, digest):
         'description': model.description,
         'features': model.features.to_dict(),
         'feature_names': list(model.features.names),
+        'assumptions': list(model.features.assumptions),
         'feature_min': [float(v) for v in model.feature_min],
         'feature_max': [float(v) for v in model.feature_max],
         'state_min': float(model.state_min),

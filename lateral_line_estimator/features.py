@@ -31,6 +31,11 @@ import numpy as np
 FEATURE_SETS = ('sample', 'window', 'window+imu')
 #: Window length in s of window feature sets when a spec gives none.
 DEFAULT_WINDOW_S = 2.0
+#: What ``window+imu`` features assume: the IMU measures the follower alone.
+IMU_ASSUMPTION = (
+    "roll, pitch and yaw rate are the follower's own, from its IMU: they stand for the "
+    'relative attitude only while the leader stays level and steady, as in the flume '
+    'protocol; where it does not, use a pressure-only model (sample or window features)')
 #: Frequencies tried for the wake's dominant frequency, Hz: tail beats are 0.5 to 1 Hz,
 #: the grid reaches beyond so that the fit is not pinned to its edges.
 FREQUENCY_GRID_HZ = tuple(np.round(np.arange(0.25, 3.0 + 1e-9, 0.02), 6))
@@ -84,6 +89,13 @@ class FeatureSpec:
     def uses_imu(self):
         """Return True if the features need IMU samples."""
         return self.feature_set == 'window+imu'
+
+    @property
+    def assumptions(self):
+        """Return what a model on these features takes for granted (manifest text)."""
+        if not self.uses_imu:
+            return ()
+        return (IMU_ASSUMPTION,)
 
     @property
     def sensor_indices(self):

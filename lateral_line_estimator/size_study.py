@@ -183,19 +183,20 @@ def main(argv=None):
     from lateral_line_estimator.datasets import read_dataset
     leaves = [None if text == 'None' else int(text) for text in args.leaves]
     chosen = sensor_selection(args.analysis, args.sensors,
-                              {state: args.feature_set for state in args.states})
+                              {state: (args.feature_set,) for state in args.states})
     args.out.mkdir(parents=True, exist_ok=True)
     curves = {}
     total = len(args.states) * len(leaves) * (max(args.trees) // CHUNK_TREES)
     with tqdm(total=total, desc='size study', unit='chunk') as bar:
         for state in args.states:
-            spec = FeatureSpec(args.feature_set, chosen[state][0], args.window_s)
+            spec = FeatureSpec(args.feature_set, chosen[state, args.feature_set][0], args.window_s)
             dataset = read_dataset(state_file(args.data, state))
             features, values, folds = training_rows(dataset, state, spec, args.cv_splits)
             curves[state] = size_curve(features, values, folds, spec, tuple(args.trees),
                                        tuple(leaves), args.seed, bar.update)
     result = {'feature_set': args.feature_set, 'window_s': args.window_s,
-              'sensors': {state: list(chosen[state][0]) for state in args.states},
+              'sensors': {state: list(chosen[state, args.feature_set][0])
+                          for state in args.states},
               'cv_splits': args.cv_splits, 'seed': args.seed, 'curves': curves,
               'choice': choose_limits(curves)}
     (args.out / 'size_study.json').write_text(json.dumps(result, indent=2) + '\n')

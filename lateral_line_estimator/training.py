@@ -7,7 +7,7 @@ ranked M_r sensors. Metrics are recorded both the study's way (in-sample) and ou
 (grouped cross-validation: whole recordings held out), in the state's SI unit.
 """
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from lateral_line_estimator.evaluation import regression_metrics
@@ -176,6 +176,48 @@ def train_state_model(dataset, state, spec, limits=ForestLimits(), random_state=
         selection=dict(selection or {}),
         dataset={'file': dataset_name, 'rows': int(len(values)),
                  'recordings': int(len(np.unique(recording_groups(dataset))))})
+
+
+#: How :func:`best_state_model` chooses among feature sets (recorded in the manifest).
+FEATURE_SET_RULE = 'highest grouped-CV R^2 (whole recordings held out)'
+
+
+def best_state_model(dataset, state, candidates, limits=ForestLimits(), random_state=0,
+                     n_jobs=1, cv_splits=5, dataset_name='', report=None):
+    """
+    Train one state on each candidate feature spec; return the best :class:`StateModel`.
+
+    ``candidates`` are ``(FeatureSpec, selection record)`` pairs. With one candidate it
+    is simply trained; with several, each is trained with grouped cross-validation and
+    the one with the highest grouped-CV R^2 wins (ties: the earlier). The winner's
+    ``selection`` then holds ``feature_set_choice``: the rule and every candidate's
+    in-sample and grouped-CV R^2 and MAE, so the manifest shows the comparison.
+    ``report`` (e.g. ``print``) receives one line per trained candidate.
+    """
+    if len(candidates) > 1 and cv_splits < 2:
+        raise ValueError('choosing a feature set needs grouped cross-validation '
+                         f'(cv_splits >= 2), got {cv_splits}')
+    best, comparison = None, {}
+    for spec, selection in candidates:
+        model = train_state_model(dataset, state, spec, limits, random_state, n_jobs,
+                                  cv_splits, selection, dataset_name)
+        cv = model.metrics.get('grouped_cv')
+        comparison[spec.feature_set] = {
+            'sensors': list(spec.sensors),
+            **{f'{kind}_{name}': model.metrics[kind][name]
+               for kind in ('in_sample', 'grouped_cv') if kind in model.metrics
+               for name in ('r2', 'mae')}}
+        if report is not None:
+            report(f'{state}: {spec.feature_set} on {list(spec.sensors)}, in-sample R^2 '
+                   f'{model.metrics["in_sample"]["r2"]:.4f}'
+                   + (f', grouped-CV R^2 {cv["r2"]:.4f}' if cv else ''))
+        if best is None or (len(candidates) > 1 and cv['r2'] > best.metrics['grouped_cv']['r2']):
+            best = model
+    if len(candidates) == 1:
+        return best
+    choice = {'rule': FEATURE_SET_RULE, 'chosen': best.features.feature_set,
+              'candidates': comparison}
+    return replace(best, selection={**best.selection, 'feature_set_choice': choice})
 
 
 def dataset_info(data_dir, metadata):

@@ -2,9 +2,9 @@
 
 import json
 
-from lateral_line_estimator.analysis import (AnalysisSettings, experiments_from_dataset,
-                                             load_selection, run_analysis, SweepSettings,
-                                             write_report)
+from lateral_line_estimator.analysis import (AnalysisSettings, best_feature_sets,
+                                             experiments_from_dataset, load_selection,
+                                             run_analysis, SweepSettings, write_report)
 from lateral_line_estimator.datasets import read_dataset, write_joint, write_metadata
 from lateral_line_estimator.datasets import write_study
 from lateral_line_estimator.layout import SENSORS, STATE_SPECS, STATES
@@ -175,3 +175,8 @@ def test_feature_sets_are_analysed_side_by_side(tmp_path):
     assert len(by_set['window']['importance']['features']) > len(SENSORS)
     written = {path.name for path in write_report(result, tmp_path / 'report', {})}
     assert {'sweep_d_sample.png', 'sweep_d_window.png'} <= written
+    report = (tmp_path / 'report' / 'report.md').read_text()
+    assert '## Feature sets side by side' in report
+    best = max(('sample', 'window'),
+               key=lambda name: by_set[name]['selection']['grouped_cv']['r2'])
+    assert best_feature_sets(result.summary) == {'d': best}

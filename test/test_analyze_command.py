@@ -50,3 +50,17 @@ def test_rf_is_required(report, tmp_path, capsys):
     assert main(['analyze', '--data', str(data), '--out', str(tmp_path), '--methods', 'REG',
                  '--quick', '--no-progress']) == 1
     assert 'must include RF' in capsys.readouterr().err
+
+
+def test_features_all_analyses_every_feature_set():
+    from lateral_line_estimator.cli import build_parser
+    from lateral_line_estimator.commands.analyze import settings_from
+    from lateral_line_estimator.features import FEATURE_SETS
+
+    def feature_sets(*options):
+        args = build_parser().parse_args(['analyze', '--data', 'd', '--out', 'o', *options])
+        return settings_from(args).feature_sets
+
+    assert feature_sets() == ('sample',)
+    assert feature_sets('--features', 'all') == FEATURE_SETS
+    assert feature_sets('--features', 'window', 'sample', 'window') == ('window', 'sample')

@@ -87,6 +87,26 @@ def test_train_command_writes_a_loadable_bundle(study_dir, tmp_path, capsys):
     assert 'grouped-CV R^2' in capsys.readouterr().out
 
 
+def test_train_command_keeps_the_best_feature_set_by_grouped_cv(study_dir, tmp_path,
+                                                                capsys):
+    out = tmp_path / 'models'
+    assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
+                     '--sensors', 'all', '--features', 'all', '--window-s', '1.0',
+                     '--n-estimators', '6', '--max-depth', '5', '--cv-splits', '2']) == 0
+    entry = json.loads((out / 'manifest.json').read_text())['states']['d']
+    choice = entry['selection']['feature_set_choice']
+    candidates = choice['candidates']
+    assert list(candidates) == ['sample', 'window', 'window+imu']
+    best = max(candidates, key=lambda name: candidates[name]['grouped_cv_r2'])
+    assert choice['chosen'] == best == entry['features']['feature_set']
+    assert entry['metrics']['grouped_cv']['r2'] == candidates[best]['grouped_cv_r2']
+    assert entry['hyperparameters']['max_depth'] == 5 and entry['forest']['max_depth'] <= 5
+    assert capsys.readouterr().out.count('grouped-CV R^2') == 3
+    assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
+                     '--sensors', 'all', '--features', 'all', '--cv-splits', '0']) == 1
+    assert 'needs --cv-splits' in capsys.readouterr().err
+
+
 def test_train_command_needs_sensors(study_dir, tmp_path, capsys):
     assert cli.main(['train', '--data', str(study_dir), '--out', str(tmp_path),
                      '--states', 'd']) == 1
@@ -107,3 +127,6 @@ def test_train_on_the_joint_protocol(tmp_path):
         assert model.dataset['file'] == 'joint.csv' and model.dataset['recordings'] == 6
         assert model.metrics['grouped_cv']['n_splits'] == 2
     assert bundle.models['gamma'].features.feature_set == 'window+imu'
+    states = json.loads((out / 'manifest.json').read_text())['states']
+    assert states['alpha']['assumptions'] == []
+    assert 'leader stays level' in states['gamma']['assumptions'][0]

@@ -110,6 +110,8 @@ def render_markdown(summary):
              'MAE and values are in report units (deg, mm, Hz); analysis.json holds the same '
              'numbers in SI units (rad, m, Hz). docs/analysis.md explains every number.', '']
     lines += _settings_section(settings, experiments)
+    if len(settings['feature_sets']) > 1:
+        lines += _comparison_section(experiments, settings['feature_sets'])
     for feature_set in settings['feature_sets']:
         lines += _main_section(experiments, feature_set)
     for name, entry in experiments.items():
@@ -181,6 +183,40 @@ def _main_section(experiments, feature_set):
             *_table(['experiment', 'unit', 'criterion', 'M_r', 'sensors', 'R^2 in-sample',
                      'MAE in-sample', 'R^2 grouped CV', 'MAE grouped CV'], rows), '',
             *_goal_lines(experiments, feature_set), '']
+
+
+def best_feature_sets(summary):
+    """Return ``{experiment: feature set}`` with the highest grouped-CV R^2 at M_r."""
+    best = {}
+    for name, entry in summary['experiments'].items():
+        r2 = {feature_set: by_set['selection']['grouped_cv']['r2']
+              for feature_set, by_set in entry['feature_sets'].items()}
+        best[name] = max(r2, key=lambda feature_set: r2[feature_set])
+    return best
+
+
+def _comparison_section(experiments, feature_sets):
+    """Return the side-by-side table: per state, each feature set's R^2 both ways."""
+    best = best_feature_sets({'experiments': experiments})
+    header = ['experiment']
+    for feature_set in feature_sets:
+        header += [f'`{feature_set}` M_r', f'`{feature_set}` R^2 in-sample',
+                   f'`{feature_set}` R^2 grouped CV']
+    rows = []
+    for name, entry in experiments.items():
+        row = [name]
+        for feature_set in feature_sets:
+            selection = entry['feature_sets'][feature_set]['selection']
+            cv = _number(selection['grouped_cv']['r2'])
+            row += [selection['m_r'], _number(selection['in_sample']['r2']),
+                    f'**{cv}**' if feature_set == best[name] else cv]
+        rows.append(row)
+    return ["## Feature sets side by side (RF at each set's own M_r)", '',
+            'Each feature set gets its own M sweep and M_r (the same rule). In bold, per '
+            'state, the highest grouped-CV R^2 (`lateral-line train --features all` makes '
+            'the same choice again with the bundle\'s own forests). The gap between the '
+            'in-sample and grouped-CV columns is what scoring on the training samples '
+            'hides.', '', *_table(header, rows), '']
 
 
 def _mae_at(pairs, value, tolerance=1e-6):

@@ -54,8 +54,10 @@ def register(subparsers):
                         help='grouped cross-validation folds (default %(default)s)')
     parser.add_argument('--methods', nargs='+', choices=METHODS, default=list(METHODS),
                         help='methods to sweep (RF is always needed; default all)')
-    parser.add_argument('--feature-sets', nargs='+', choices=FEATURE_SETS, default=['sample'],
-                        help="feature sets analysed side by side (default 'sample')")
+    parser.add_argument('--features', '--feature-sets', nargs='+', dest='features',
+                        choices=(*FEATURE_SETS, 'all'), default=['sample'],
+                        help="feature sets analysed side by side, 'all' for every one "
+                             "(default 'sample': the study's method)")
     parser.add_argument('--seed', type=int, default=SweepSettings.seed,
                         help='seed of every random choice (default %(default)s)')
     parser.add_argument('--quick', action='store_true',
@@ -110,7 +112,8 @@ def settings_from(args):
                           svr_max_samples=options['svr_max_samples'], seed=args.seed,
                           methods=tuple(args.methods))
     return AnalysisSettings(sweep=sweep, final_trees=options['final_trees'],
-                            feature_sets=tuple(args.feature_sets))
+                            feature_sets=FEATURE_SETS if 'all' in args.features
+                            else tuple(dict.fromkeys(args.features)))
 
 
 def run(args):

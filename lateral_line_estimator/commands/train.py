@@ -4,7 +4,9 @@
 Each state's model is trained on ``DATA/<state>.csv`` (or with ``--protocol joint`` on
 ``DATA/joint.csv``, where all states vary at once) on the state's M_r sensors, taken
 from the analysis (``--analysis REPORT/analysis.json``) or given (``--sensors``), and
-the bundle (manifest.json + <state>.npz) is written to ``--out``.
+the bundle (manifest.json + <state>.npz) is written to ``--out``. With ``--features all``
+(or ``STATE=all``) each state is trained on every feature set and the one with the
+highest grouped-CV R^2 is shipped; the manifest records all candidates' figures.
 """
 
 from pathlib import Path
@@ -12,29 +14,52 @@ from pathlib import Path
 from lateral_line_estimator.bundle import write_bundle
 from lateral_line_estimator.features import DEFAULT_WINDOW_S, FEATURE_SETS, FeatureSpec
 from lateral_line_estimator.layout import SENSORS, STATES
-from lateral_line_estimator.training import (dataset_info, ForestLimits, pretreatment_of,
-                                             state_file, train_state_model)
+from lateral_line_estimator.training import (best_state_model, dataset_info, ForestLimits,
+                                             pretreatment_of, state_file)
 from tqdm import tqdm
 
 
-def _state_option(text, option, known=None):
-    """Split ``STATE=VALUE`` (VALUE checked against ``known``) into (state, VALUE)."""
+def _state_option(text, option):
+    """Split ``STATE=VALUE`` into (state, VALUE)."""
     state, _, value = text.partition('=')
-    if state not in STATES or not value or (known is not None and value not in known):
-        raise ValueError(f'{option} takes STATE=VALUE with STATE in {STATES}'
-                         + (f' and VALUE in {known}' if known else '') + f', got {text!r}')
+    if state not in STATES or not value:
+        raise ValueError(f'{option} takes STATE=VALUE with STATE in {STATES}, got {text!r}')
     return state, value
 
 
+#: ``--features`` value that makes training try every feature set.
+ALL_FEATURE_SETS = 'all'
+
+
+def _candidates(text, option='--features'):
+    """Return the feature sets a SET value names: one, a comma list, or ``all``."""
+    if text == ALL_FEATURE_SETS:
+        return FEATURE_SETS
+    sets = tuple(dict.fromkeys(part.strip() for part in text.split(',')))
+    unknown = [name for name in sets if name not in FEATURE_SETS]
+    if unknown:
+        raise ValueError(f'{option}: unknown feature set(s) {unknown}; known: '
+                         f'{list(FEATURE_SETS)} or {ALL_FEATURE_SETS}')
+    return sets
+
+
 def feature_sets_of(texts, states):
-    """Return ``{state: feature set}`` from ``--feature-set`` values (SET or STATE=SET)."""
-    chosen = dict.fromkeys(states, 'sample')
+    """
+    Return ``{state: candidate feature sets}`` from ``--features`` values.
+
+    Each value is SETS or STATE=SETS, SETS one feature set, a comma-separated list of
+    them or ``all`` (every one); later values win.
+    """
+    chosen = dict.fromkeys(states, ('sample',))
     for text in texts:
-        if text in FEATURE_SETS:
-            chosen = dict.fromkeys(states, text)
-        else:
-            state, feature_set = _state_option(text, '--feature-set', FEATURE_SETS)
-            chosen[state] = feature_set
+        state, separator, sets = text.partition('=')
+        if not separator:
+            chosen = dict.fromkeys(states, _candidates(text))
+        elif state not in STATES:
+            raise ValueError(f'--features takes SETS or STATE=SETS with STATE in {STATES}, '
+                             f'got {text!r}')
+        elif state in chosen:
+            chosen[state] = _candidates(sets)
     return chosen
 
 
@@ -64,16 +89,21 @@ def register(subparsers):
                         help='sensors of one state in rank order, STATE=all for the nine, '
                              'or "all" for the nine in every state (overrides --analysis; '
                              'repeatable, later ones win)')
-    parser.add_argument('--feature-set', action='append', default=[],
-                        metavar='SET|STATE=SET',
+    parser.add_argument('--features', '--feature-set', action='append', default=[],
+                        dest='features', metavar='SETS|STATE=SETS',
                         help=f'feature set {FEATURE_SETS} of every state, or of one state; '
-                             'repeatable, later ones win (default: sample, as in the study)')
+                             f'several (comma-separated, or "{ALL_FEATURE_SETS}") train each '
+                             'and keep the best by grouped-CV R^2; repeatable, later ones '
+                             'win (default: sample, as in the study)')
     parser.add_argument('--window-s', type=float, default=DEFAULT_WINDOW_S,
                         help='window of the window feature sets, s (default: %(default)s)')
     parser.add_argument('--n-estimators', type=int, default=ForestLimits.n_estimators,
                         help='trees per forest (default: %(default)s)')
     parser.add_argument('--max-leaf-nodes', type=_optional_int, default=None,
                         help='leaf limit per tree, or "none" (default: none)')
+    parser.add_argument('--max-depth', type=_optional_int, default=None,
+                        help='depth limit per tree (edges root to leaf), or "none"; the '
+                             "estimator's cost grows with the deepest tree (default: none)")
     parser.add_argument('--min-samples-leaf', type=int, default=1,
                         help='minimum samples per leaf (default: %(default)s)')
     parser.add_argument('--cv-splits', type=int, default=5,
@@ -86,42 +116,52 @@ def register(subparsers):
 
 def sensor_selection(analysis_path, overrides, feature_sets):
     """
-    Return ``{state: (sensors, selection record)}`` from the analysis and overrides.
+    Return ``{(state, feature set): (sensors, selection record)}``.
 
-    ``feature_sets`` is ``{state: feature set}``: the analysis holds one selection per
-    feature set. ``overrides`` are ``--sensors STATE=S1,S2,...`` texts.
+    ``feature_sets`` is ``{state: candidate feature sets}``: the analysis
+    (``analysis_path``, or None) holds one selection per feature set. ``overrides`` are
+    ``--sensors`` texts (STATE=S1,S2,..., STATE=all or all); they apply to every
+    candidate of their state and win over the analysis.
     """
     chosen = {}
     if analysis_path is not None:
         from lateral_line_estimator.analysis import load_selection
-        for feature_set in sorted(set(feature_sets.values())):
+        for feature_set in sorted({s for sets in feature_sets.values() for s in sets}):
             for state, selection in load_selection(analysis_path, feature_set).items():
-                if feature_sets.get(state) == feature_set:
-                    chosen[state] = (tuple(selection.sensors), {
+                if feature_set in feature_sets.get(state, ()):
+                    chosen[state, feature_set] = (tuple(selection.sensors), {
                         'source': analysis_path.name, 'criterion': selection.criterion,
                         'm_r': selection.m_r, 'rule': selection.rule})
     for text in overrides:
         if text == 'all':
-            chosen.update((state, (SENSORS, {'source': 'given', 'm_r': len(SENSORS)}))
-                          for state in feature_sets)
-            continue
-        state, names = _state_option(text, '--sensors')
-        sensors = SENSORS if names == 'all' else tuple(name.strip() for name in names.split(','))
-        chosen[state] = (sensors, {'source': 'given', 'm_r': len(sensors)})
-    missing = [state for state in feature_sets if state not in chosen]
+            states, sensors = list(feature_sets), SENSORS
+        else:
+            state, names = _state_option(text, '--sensors')
+            states = [state]
+            sensors = SENSORS if names == 'all' else tuple(name.strip()
+                                                           for name in names.split(','))
+        for state in states:
+            chosen.update(((state, feature_set), (sensors, {'source': 'given',
+                                                            'm_r': len(sensors)}))
+                          for feature_set in feature_sets.get(state, ()))
+    missing = sorted({state for state, sets in feature_sets.items() for feature_set in sets
+                      if (state, feature_set) not in chosen})
     if missing:
-        raise ValueError(f'no sensors for {missing}: pass --analysis analysis.json or '
-                         '--sensors STATE=P0,PL1,...')
+        raise ValueError(f'no sensors for {missing}: pass --analysis analysis.json (analysed '
+                         'with the feature sets asked for) or --sensors STATE=P0,PL1,...')
     return chosen
 
 
 def run(args):
     """Train the requested states and write the bundle."""
     from lateral_line_estimator.datasets import read_dataset
-    feature_sets = feature_sets_of(args.feature_set, args.states)
+    feature_sets = feature_sets_of(args.features, args.states)
+    if args.cv_splits == 0 and any(len(sets) > 1 for sets in feature_sets.values()):
+        raise ValueError(f'--features {ALL_FEATURE_SETS} chooses by grouped-CV R^2: it needs '
+                         '--cv-splits of 2 or more')
     chosen = sensor_selection(args.analysis, args.sensors, feature_sets)
     limits = ForestLimits(n_estimators=args.n_estimators, max_leaf_nodes=args.max_leaf_nodes,
-                          min_samples_leaf=args.min_samples_leaf)
+                          max_depth=args.max_depth, min_samples_leaf=args.min_samples_leaf)
     models = {}
     pretreatment = metadata = None
     joint = read_dataset(args.data / 'joint.csv') if args.protocol == 'joint' else None
@@ -130,17 +170,14 @@ def run(args):
         path = dataset.path
         if pretreatment is None:
             pretreatment, metadata = pretreatment_of(dataset.metadata), dataset.metadata
-        sensors, selection = chosen[state]
-        window_s = None if feature_sets[state] == 'sample' else args.window_s
-        spec = FeatureSpec(feature_sets[state], sensors, window_s)
-        models[state] = train_state_model(
-            dataset, state, spec, limits, random_state=args.seed, n_jobs=args.n_jobs,
-            cv_splits=args.cv_splits, selection=selection, dataset_name=path.name)
-        metrics = models[state].metrics
-        cv = metrics.get('grouped_cv', {})
-        tqdm.write(f'{state}: {spec.feature_set} on {list(sensors)}, in-sample R^2 '
-                   f'{metrics["in_sample"]["r2"]:.4f}'
-                   + (f', grouped-CV R^2 {cv["r2"]:.4f}' if cv else ''))
+        candidates = []
+        for feature_set in feature_sets[state]:
+            sensors, selection = chosen[state, feature_set]
+            window_s = None if feature_set == 'sample' else args.window_s
+            candidates.append((FeatureSpec(feature_set, sensors, window_s), selection))
+        models[state] = best_state_model(
+            dataset, state, candidates, limits, random_state=args.seed, n_jobs=args.n_jobs,
+            cv_splits=args.cv_splits, dataset_name=path.name, report=tqdm.write)
     write_bundle(args.out, models, pretreatment, dataset_info(args.data, metadata))
     print(f'wrote {args.out}/manifest.json and {len(models)} forest file(s)')
     return 0
