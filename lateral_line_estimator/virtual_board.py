@@ -92,6 +92,11 @@ def build_parser():
     faults = parser.add_argument_group('faults')
     faults.add_argument('--corrupt-byte-rate', type=float, default=0.0,
                         help='fraction of bytes flipped')
+    faults.add_argument('--corrupt-burst-bytes', type=int, default=1,
+                        help='corrupted bytes come in runs of this many consecutive bytes '
+                             '(across frame boundaries), as electrical noise on a cable '
+                             'hits a stretch of bytes; the fraction flipped stays '
+                             '--corrupt-byte-rate')
     faults.add_argument('--drop-frame-rate', type=float, default=0.0,
                         help='fraction of frames not sent')
     faults.add_argument('--garbage-burst-rate', type=float, default=0.0,
@@ -205,6 +210,10 @@ class FaultInjector:
         self._rng = np.random.default_rng([args.seed, 1])
         self._args = args
         self._bursts_per_frame = args.garbage_burst_rate / args.rate_hz
+        if args.corrupt_burst_bytes < 1:
+            raise ValueError(f'--corrupt-burst-bytes must be >= 1, got {args.corrupt_burst_bytes}')
+        # Bytes of a corruption run that started in an earlier frame and reach this one.
+        self._corrupt_carry = 0
         self.stats = {'frames_generated': 0, 'frames_sent': 0, 'dropped_frames': 0,
                       'dropped_seqs': [], 'corrupted_frames': 0, 'corrupted_seqs': [],
                       'corrupted_bytes': 0, 'garbage_bursts': 0, 'garbage_bytes': 0,
@@ -239,7 +248,7 @@ class FaultInjector:
             return bytes(wire), False
         if self._args.corrupt_byte_rate:
             body = np.frombuffer(data, dtype=np.uint8).copy()
-            hit = rng.random(len(body)) < self._args.corrupt_byte_rate
+            hit = self._corrupted_bytes(len(body))
             if hit.any():
                 body[hit] ^= rng.integers(1, 256, int(hit.sum()), dtype=np.uint8)
                 data = body.tobytes()
@@ -247,6 +256,25 @@ class FaultInjector:
                 self.stats['corrupted_seqs'].append(frame.seq)
                 self.stats['corrupted_bytes'] += int(hit.sum())
         return bytes(wire) + data, True
+
+    def _corrupted_bytes(self, size):
+        """
+        Return which of the next ``size`` bytes are corrupted, a bool mask.
+
+        Runs of ``--corrupt-burst-bytes`` bytes start at a byte with probability
+        rate / run length, so that the fraction of corrupted bytes is the rate (less the
+        rare overlaps); a run may continue into the next frame.
+        """
+        run = self._args.corrupt_burst_bytes
+        starts = self._rng.random(size) < self._args.corrupt_byte_rate / run
+        # Mark run bytes: each start covers itself and the run - 1 bytes after it.
+        covered = np.convolve(starts, np.ones(run, dtype=int))
+        hit = covered[:size] > 0
+        hit[:self._corrupt_carry] = True
+        ends = np.flatnonzero(starts) + run
+        self._corrupt_carry = max(0, self._corrupt_carry - size,
+                                  int(ends.max()) - size if ends.size else 0)
+        return hit
 
 
 class PseudoTerminal:

@@ -24,9 +24,10 @@ from test_multi_robot import bundle_dir, Followers, LEAD_IN_S, YAW_RAD  # noqa: 
 #: Board time by which the estimates have settled: tare, smoothing, median window and
 #: the frequency model's 2 s feature window are all past.
 SETTLED_S = LEAD_IN_S + 3.0
-#: Byte corruption rate that spoils 5 % of the 80-byte frames: 1 - (1 - r)^80 = 0.05.
-#: (5 % of all bytes would spoil 98 % of the frames: 0.95^80 = 0.017 survive.)
-FRAME_CORRUPTING_BYTE_RATE = 1 - 0.95 ** (1 / 80)
+#: 5 % of all bytes corrupted, in runs of 64 bytes (one USB full-speed packet), as
+#: electrical noise on a cable hits a stretch of bytes: about 11 % of the 80-byte frames
+#: are spoiled. (Scattered single bytes at 5 % would spoil 98 % of the frames.)
+CORRUPT_BYTE_RATE, CORRUPT_BURST_BYTES = 0.05, 64
 
 
 UNPLUG_S, UNPLUGGED_S = SETTLED_S + 1.0, 2.0
@@ -41,7 +42,8 @@ BOARDS = {
     'unplug': ['--unplug-at-s', str(UNPLUG_S), '--unplug-for-s', str(UNPLUGGED_S)],
     'clean': ['--state', f'alpha={YAW_RAD}', '--seed', '5'],
     'noisy': ['--state', f'alpha={YAW_RAD}', '--seed', '5',
-              '--corrupt-byte-rate', f'{FRAME_CORRUPTING_BYTE_RATE:.6f}'],
+              '--corrupt-byte-rate', str(CORRUPT_BYTE_RATE),
+              '--corrupt-burst-bytes', str(CORRUPT_BURST_BYTES)],
     'stuck': ['--stuck-sensor', 'PL2', '--stuck-at-s', str(STUCK_S)],
 }
 RUN_S = max(REPLUG_S, FLAGGED_S) + 6.0
@@ -97,7 +99,9 @@ def test_corrupted_bytes_keep_the_estimates_within_their_normal_error(followers)
     assert np.nanmax(errors['noisy']) < np.nanmax(errors['clean']) + np.radians(5.0)
     # The corruption really happened: the board's own tally of what it spoiled.
     stats = json.loads(followers.noisy_stats_path.read_text())
-    assert 0.02 < stats['corrupted_frames'] / stats['frames_generated'] < 0.1, stats
+    frame_bytes = 80
+    assert 0.04 < stats['corrupted_bytes'] / (frame_bytes * stats['frames_generated']) < 0.06
+    assert 0.05 < stats['corrupted_frames'] / stats['frames_generated'] < 0.2, stats
 
 
 def test_stuck_sensor_flags_its_states_and_the_others_keep_going(followers):

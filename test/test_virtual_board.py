@@ -61,6 +61,21 @@ def test_csv_format_and_other_rate(tmp_path):
     assert frames[1].mcu_time_us - frames[0].mcu_time_us == 10000
 
 
+def test_burst_corruption_flips_the_given_fraction_of_bytes_in_runs(tmp_path):
+    # 5 % of all bytes, in runs of 64 (one USB full-speed packet): most frames survive.
+    frames, counters, stats = capture(tmp_path, '--duration', '40', '--corrupt-byte-rate',
+                                      '0.05', '--corrupt-burst-bytes', '64', '--seed', '2')
+    generated = stats['frames_generated']
+    assert generated == 2000
+    assert 0.04 < stats['corrupted_bytes'] / (80 * generated) < 0.06, stats['corrupted_bytes']
+    # A run spoils one frame or two adjacent ones: about 5 % x (64 + 79) / 64 of them.
+    assert 0.07 < stats['corrupted_frames'] / generated < 0.16, stats['corrupted_frames']
+    assert {f.seq for f in frames} == set(range(generated)) - set(stats['corrupted_seqs'])
+    assert counters.crc_errors > 0
+    assert main(['--output', str(tmp_path / 'x.bin'), '--duration', '1',
+                 '--corrupt-burst-bytes', '0']) == 1
+
+
 def test_injected_transport_faults_match_the_parser_counters(tmp_path):
     frames, counters, stats = capture(
         tmp_path, '--duration', '10', '--drop-frame-rate', '0.05',
