@@ -69,6 +69,9 @@ class EstimateFlag(enum.Flag):
     #: A feature lies outside the training range (beyond the margin): the forest would
     #: extrapolate flat, so the value is kept for diagnostics but not trusted.
     OUT_OF_RANGE = enum.auto()
+    #: No frame arrived for longer than ``max_gap_s``: the stream stopped (a pulled
+    #: cable, a stopped driver); see :meth:`OnlineEstimator.stream_lost`.
+    NO_FRAMES = enum.auto()
 
 
 @dataclass(frozen=True)
@@ -258,6 +261,17 @@ class OnlineEstimator:
             stream.reset()
         for aggregator in self._aggregators.values():
             aggregator.clear()
+
+    def stream_lost(self, stamp_ns):
+        """
+        Return what to publish at ``stamp_ns`` (ns) while no frames arrive.
+
+        Every state is invalid and flagged ``NO_FRAMES``, so a subscriber learns that
+        the stream stopped rather than seeing the last estimate go stale silently. The
+        next frame restarts the feature windows (it comes after a gap).
+        """
+        return EstimateSet(stamp_ns, dict.fromkeys(
+            self.states, Estimate(math.nan, math.nan, EstimateFlag.NO_FRAMES)))
 
     def update(self, frame):
         """Take one :class:`SensorFrame` and return the :class:`EstimateSet` for its stamp."""

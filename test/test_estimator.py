@@ -213,6 +213,10 @@ def test_a_gap_in_the_stream_restarts_the_feature_windows(bundle, recording):
     assert results[0].estimates['f'].flags == EstimateFlag.WARMING_UP
     assert results[0].estimates['alpha'].valid  # sample features need no window
     assert results[WARMUP['f']].estimates['f'].flags != EstimateFlag.WARMING_UP
+    lost = estimator.stream_lost(123)
+    assert lost.stamp_ns == 123 and set(lost.estimates) == set(estimator.states)
+    assert all(e.flags == EstimateFlag.NO_FRAMES and not e.valid and math.isnan(e.value)
+               for e in lost.estimates.values())
 
 
 def test_node_parameters_translate_to_estimator_options(bundle):

@@ -65,16 +65,18 @@ def followers(tmp_path_factory):
     return runs
 
 
-def test_pulled_cable_stops_the_estimates_which_recover_after_replug(followers):
+def test_pulled_cable_invalidates_the_estimates_which_recover_after_replug(followers):
     times, alpha = followers.series('unplug', 'alpha')
     _, frequency = followers.series('unplug', 'f')
     before = (times > SETTLED_S) & (times < UNPLUG_S)
     assert np.isfinite(alpha[before]).all() and abs(np.median(alpha[before])) < 0.12
     assert np.isfinite(frequency[before]).mean() > 0.9
-    # While the cable is out nothing valid arrives (the last frames in flight aside).
+    # While the cable is out the estimator says so: every max_gap_s (0.5 s) an estimate
+    # with every state invalid (NaN), and nothing valid.
     during = (times > UNPLUG_S + 0.2) & (times < REPLUG_S)
+    assert 2 <= during.sum() <= 6, times[during]
     assert not np.isfinite(alpha[during]).any() and not np.isfinite(frequency[during]).any()
-    resumed_s = times[times > UNPLUG_S + 0.2].min()
+    resumed_s = times[(times > UNPLUG_S + 0.2) & np.isfinite(alpha)].min()
     assert resumed_s > 0.9 * REPLUG_S
     # After the gap the estimator restarts its feature windows: the frequency's 2 s
     # window is not valid until it has refilled.

@@ -7,6 +7,8 @@ estimates, and ``estimate_messages`` builds ``relative_pose`` and ``relative_sta
 docs/estimator.md documents topics, parameters, flags and the tare procedure: the tare
 must be taken in still water, at start and after every ``tare`` service call; until it
 is done every estimate is invalid (NaN in ``relative_states``, variance 1e6 in the pose).
+When frames stop for longer than ``max_gap_s`` (a pulled cable), it publishes an estimate
+with every state invalid (flag ``NO_FRAMES``) every ``max_gap_s`` until they resume.
 """
 
 from collections import deque
@@ -78,6 +80,9 @@ class EstimatorNode(Node):
         self._latencies_s = deque(maxlen=LATENCY_HISTORY)
         self._latest = None
         self._last_flagged = {}
+        # Monotonic times (s) of the last frame and of the last "no frames" estimate.
+        self._last_frame_s = None
+        self._last_lost_s = None
         self._pose_publisher = self.create_publisher(
             PoseWithCovarianceStamped, 'relative_pose', 10)
         self._states_publisher = self.create_publisher(Float64MultiArray, 'relative_states', 10)
@@ -142,9 +147,25 @@ class EstimatorNode(Node):
         self._handle(self.sync.add_imu(stamp_ns(message.header), accel, gyro, time.monotonic()))
 
     def _on_sync_timer(self):
-        self._handle(self.sync.poll(time.monotonic()))
+        now_s = time.monotonic()
+        self._handle(self.sync.poll(now_s))
+        # No frames for max_gap_s: say so, once per max_gap_s, instead of falling silent.
+        gap_s = self.estimator.max_gap_ns * 1e-9
+        if (self._last_frame_s is not None and now_s - self._last_frame_s > gap_s
+                and (self._last_lost_s is None or now_s - self._last_lost_s >= gap_s)):
+            self._last_lost_s = now_s
+            lost = self.estimator.stream_lost(self.get_clock().now().nanoseconds)
+            self._last_flagged = lost.flagged()
+            self._publish(lost)
+
+    @property
+    def stream_lost(self):
+        """Return True while frames have stopped for longer than ``max_gap_s``."""
+        return self._last_lost_s is not None
 
     def _handle(self, frames):
+        if frames:
+            self._last_frame_s, self._last_lost_s = time.monotonic(), None
         for frame in frames:
             start = time.perf_counter()
             self._latest = self.estimator.update(frame)
@@ -175,7 +196,9 @@ class EstimatorNode(Node):
     def _publish_diagnostics(self):
         counts = self.sync.counts
         latencies_ms = [1e3 * value for value in self._latencies_s]
-        if not self.estimator.tared:
+        if self.stream_lost:
+            level, summary = 'ERROR', 'no frames: is the serial driver running and the cable in?'
+        elif not self.estimator.tared:
             level, summary = 'WARN', ('taring: keep the water still' if self.estimator.taring
                                       else 'not tared')
         elif self._last_flagged:
