@@ -199,11 +199,12 @@ class OnlineEstimator:
         self.aggregation_samples = int(aggregation_samples)
         self._models = {state: bundle.models[state] for state in self.states}
         self._pretreatment = StreamPretreatment(settings, geometry)
-        # States with equal feature specs (the same set, sensors and window) share one
-        # stream: window features cost far more than the forests, so compute them once.
+        # One feature stream for all states: equal specs are computed once, and specs
+        # that differ only by the IMU share their pressure features, which cost far more
+        # than the forests.
         specs = list(dict.fromkeys(model.features for model in self._models.values()))
-        self._streams = [StreamFeatures(spec, settings.rate_hz) for spec in specs]
-        self._stream_of = [specs.index(model.features) for model in self._models.values()]
+        self._features = StreamFeatures(specs, settings.rate_hz)
+        self._spec_of = [specs.index(model.features) for model in self._models.values()]
         self._aggregators = {state: PredictionAggregator(aggregation, self.aggregation_samples)
                              for state in self.states}
         # The checks run on all states' features at once, laid end to end: one numpy
@@ -257,8 +258,7 @@ class OnlineEstimator:
         self._restart_windows()
 
     def _restart_windows(self):
-        for stream in self._streams:
-            stream.reset()
+        self._features.reset()
         for aggregator in self._aggregators.values():
             aggregator.clear()
 
@@ -291,8 +291,8 @@ class OnlineEstimator:
             return EstimateSet(frame.stamp_ns, dict.fromkeys(
                 self.states, Estimate(math.nan, math.nan, flag)))
         imu = np.concatenate((frame.accel_mps2, frame.gyro_radps))
-        computed = [stream.push(hpv, imu) for stream in self._streams]
-        vectors = [computed[stream] for stream in self._stream_of]
+        computed = self._features.push(hpv, imu)
+        vectors = [computed[spec] for spec in self._spec_of]
         joined = np.concatenate([self._no_features[row] if vector is None else vector
                                  for row, vector in enumerate(vectors)])
         missing = (self._uses_sensor & np.isnan(frame.pressure_pa)).any(axis=1)

@@ -14,12 +14,12 @@ serialises into the model bundle's manifest. The feature sets:
 - ``window+imu``: ``window`` plus roll and pitch from the accelerometer's gravity
   direction (rad) and the yaw rate (rad/s), window means.
 
-:class:`StreamFeatures` (one sample at a time) and :func:`features_from_recording` (a
-whole recording) run :func:`window_features` on the same windows, so training and the
-live estimator get bit-identical features, with the same warm-up until a window is full.
+:class:`StreamFeatures` (one sample at a time, several specs sharing their work) and
+:func:`features_from_recording` (a whole recording) compute the same windows the same
+way, so training and the live estimator get bit-identical features, with the same
+warm-up until a window is full.
 """
 
-from collections import deque
 from dataclasses import dataclass
 import functools
 import math
@@ -208,6 +208,38 @@ def _wake_sinusoid(centred, rate_hz):
             np.arctan2(sine, cosine))
 
 
+def pressure_window_features(hpv_window, sensors, rate_hz):
+    """
+    Return the pressure part of the window features (k,), for ``sensors`` in rank order.
+
+    ``hpv_window`` is (N, m) smoothed HPV in Pa of those sensors, oldest first: per
+    sensor the mean, the amplitude, then the frequency, the left-right differences of
+    the means and the phase lags (the order of :attr:`FeatureSpec.names`).
+    """
+    mean = hpv_window.mean(axis=0)
+    frequency, amplitude, phase = _wake_sinusoid(hpv_window - mean, rate_hz)
+    # Lag of each sensor behind the first ranked one, wrapped to (-pi, pi].
+    lag = np.angle(np.exp(1j * (phase[1:] - phase[0])))
+    columns = {name: j for j, name in enumerate(sensors)}
+    differences = [mean[columns[left]] - mean[columns[right]]
+                   for left, right in _flank_pairs(sensors)]
+    return np.concatenate([np.asarray(part, dtype=float)
+                           for part in (mean, amplitude, [frequency], differences, lag)])
+
+
+def imu_window_features(imu_window):
+    """
+    Return roll and pitch from gravity (rad) and the yaw rate (rad/s), window means.
+
+    ``imu_window`` is (N, 6) accelerometer m/s^2 and gyro rad/s, or None (all NaN).
+    """
+    if imu_window is None:
+        return np.full(3, math.nan)
+    ax, ay, az = imu_window[:, :3].mean(axis=0)
+    return np.array([math.atan2(ay, az), math.atan2(-ax, math.hypot(ay, az)),
+                     imu_window[:, 5].mean()])
+
+
 def window_features(hpv_window, imu_window, spec, rate_hz):
     """
     Return the features (k,) of one full window.
@@ -218,61 +250,88 @@ def window_features(hpv_window, imu_window, spec, rate_hz):
     """
     if spec.feature_set == 'sample':
         return hpv_window[-1].copy()
-    mean = hpv_window.mean(axis=0)
-    frequency, amplitude, phase = _wake_sinusoid(hpv_window - mean, rate_hz)
-    # Lag of each sensor behind the first ranked one, wrapped to (-pi, pi].
-    lag = np.angle(np.exp(1j * (phase[1:] - phase[0])))
-    columns = {name: j for j, name in enumerate(spec.sensors)}
-    differences = [mean[columns[left]] - mean[columns[right]]
-                   for left, right in _flank_pairs(spec.sensors)]
-    parts = [mean, amplitude, [frequency], differences, lag]
-    if spec.uses_imu:
-        if imu_window is None:
-            parts.append([math.nan] * 3)
-        else:
-            ax, ay, az = imu_window[:, :3].mean(axis=0)
-            parts.append([math.atan2(ay, az), math.atan2(-ax, math.hypot(ay, az)),
-                          imu_window[:, 5].mean()])
-    return np.concatenate([np.asarray(part, dtype=float) for part in parts])
+    pressure = pressure_window_features(hpv_window, spec.sensors, rate_hz)
+    if not spec.uses_imu:
+        return pressure
+    return np.concatenate((pressure, imu_window_features(imu_window)))
 
 
 class StreamFeatures:
-    """Feature vectors from smoothed HPVs (and IMU samples), one sample at a time."""
+    """
+    The feature vectors of several specs from one stream, one sample at a time.
 
-    def __init__(self, spec, rate_hz):
-        self.spec = spec
+    All specs read one ring buffer of the nine smoothed HPVs and the IMU. Specs with the
+    same sensors and window length share their pressure features, computed once per
+    sample (``window`` and ``window+imu`` of a bundle differ only by the IMU part), and
+    the results equal :func:`window_features` on the same window bit for bit.
+    """
+
+    def __init__(self, specs, rate_hz):
+        self.specs = tuple(specs)
+        if not self.specs:
+            raise ValueError('StreamFeatures needs at least one feature spec')
         self.rate_hz = float(rate_hz)
-        self._indices = np.array(spec.sensor_indices)
-        size = spec.window_samples(self.rate_hz)
-        self._hpv = deque(maxlen=size)
-        self._imu = deque(maxlen=size)
+        self._sizes = [spec.window_samples(self.rate_hz) for spec in self.specs]
+        self._capacity = max(self._sizes)
+        # Every sample is written twice, at i and i + capacity, so that the last n
+        # samples are always one contiguous slice, oldest first.
+        self._hpv = np.zeros((2 * self._capacity, len(SENSORS)))
+        self._imu = np.zeros((2 * self._capacity, 6))
+        self._imu_present = np.zeros(2 * self._capacity, dtype=bool)
+        every_sensor = tuple(range(len(SENSORS)))
+        # None: the spec takes all nine sensors in order, so the window is a view.
+        self._columns = [None if spec.sensor_indices == every_sensor
+                         else np.array(spec.sensor_indices) for spec in self.specs]
+        self._count = 0
 
     @property
     def warmup_samples(self):
-        """Return how many samples are pushed before the first feature vector."""
-        return self.spec.warmup_samples(self.rate_hz)
+        """Return, per spec, how many samples are pushed before its first feature vector."""
+        return tuple(spec.warmup_samples(self.rate_hz) for spec in self.specs)
 
     def reset(self):
         """Forget the history (after a gap or a new tare)."""
-        self._hpv.clear()
-        self._imu.clear()
+        self._count = 0
 
     def push(self, hpv_smoothed, imu=None):
         """
-        Add one sample and return its features (k,) or None while warming up.
+        Add one sample; return each spec's features (k,), or None while it warms up.
 
         ``hpv_smoothed`` is (9,) smoothed HPV in Pa (NaN for a missing sensor, which
         makes the features involving it NaN); ``imu`` (6,) accelerometer m/s^2 and gyro
-        rad/s, or None (``window+imu`` features are then NaN while it is missing).
+        rad/s, or None (``window+imu`` features are then NaN while it is in the window).
         """
-        self._hpv.append(np.asarray(hpv_smoothed, dtype=float)[self._indices])
-        self._imu.append(None if imu is None else np.asarray(imu, dtype=float))
-        if len(self._hpv) < self._hpv.maxlen:
-            return None
-        imu_window = None
-        if self.spec.uses_imu and all(row is not None for row in self._imu):
-            imu_window = np.array(self._imu)
-        return window_features(np.array(self._hpv), imu_window, self.spec, self.rate_hz)
+        slot = self._count % self._capacity
+        for row in (slot, slot + self._capacity):
+            self._hpv[row] = hpv_smoothed
+            self._imu_present[row] = imu is not None
+            if imu is not None:
+                self._imu[row] = imu
+        self._count += 1
+        end = slot + self._capacity + 1
+        pressure = {}
+        vectors = []
+        for spec, size, columns in zip(self.specs, self._sizes, self._columns):
+            if self._count < size:
+                vectors.append(None)
+                continue
+            window = self._hpv[end - size:end]
+            if columns is not None:
+                # C order, as the batch windows are: reductions sum in memory order.
+                window = np.ascontiguousarray(window[:, columns])
+            if spec.feature_set == 'sample':
+                vectors.append(window[-1].copy())
+                continue
+            key = (spec.sensors, size)
+            if key not in pressure:
+                pressure[key] = pressure_window_features(window, spec.sensors, self.rate_hz)
+            if not spec.uses_imu:
+                vectors.append(pressure[key])
+                continue
+            present = self._imu_present[end - size:end].all()
+            imu_part = imu_window_features(self._imu[end - size:end] if present else None)
+            vectors.append(np.concatenate((pressure[key], imu_part)))
+        return vectors
 
 
 def features_from_recording(hpv, imu, spec, rate_hz):

@@ -238,13 +238,13 @@ def test_states_with_equal_feature_specs_compute_their_features_once(
     twin = dataclasses.replace(bundle.models['f'], state='A', unit='rad')
     shared = dataclasses.replace(bundle, models={**bundle.models, 'A': twin})
     calls = []
-    original = features.window_features
-    monkeypatch.setattr(features, 'window_features',
+    original = features.pressure_window_features
+    monkeypatch.setattr(features, 'pressure_window_features',
                         lambda *args: calls.append(1) or original(*args))
     estimator = OnlineEstimator(shared)
     results = run(estimator, frames_of(recording))
-    # One call per frame for f and A together, one for alpha's sample features.
+    # One sinusoid fit per frame for f and A together.
     window_frames = len(recording) - TARE_SAMPLES - WARMUP['f']
-    assert len(calls) == window_frames + len(recording) - TARE_SAMPLES
+    assert len(calls) == window_frames
     last = results[-1].estimates
     assert last['A'].value == last['f'].value and last['A'].valid

@@ -25,12 +25,18 @@ def wake_like(count=220, frequency_hz=0.8, amplitude_pa=6.0, seed=1):
     return hpv, imu
 
 
-def streamed(spec, hpv, imu):
-    stream = StreamFeatures(spec, RATE_HZ)
+def streamed(specs, hpv, imu):
+    """Return each spec's streamed features (T, k), NaN rows while it warms up."""
+    stream = StreamFeatures(specs, RATE_HZ)
     rows = [stream.push(h, i) for h, i in zip(hpv, imu)]
-    assert all(row is None for row in rows[:stream.warmup_samples])
-    assert all(row is not None for row in rows[stream.warmup_samples:])
-    return np.array([np.full(spec.n_features, np.nan) if row is None else row for row in rows])
+    results = []
+    for index, (spec, warmup) in enumerate(zip(specs, stream.warmup_samples)):
+        column = [row[index] for row in rows]
+        assert all(vector is None for vector in column[:warmup])
+        assert all(vector is not None for vector in column[warmup:])
+        results.append(np.array([np.full(spec.n_features, np.nan) if vector is None
+                                 else vector for vector in column]))
+    return results
 
 
 @pytest.mark.parametrize('feature_set', FEATURE_SETS)
@@ -40,10 +46,37 @@ def test_streamed_features_equal_batch_features(feature_set):
     spec = FeatureSpec(feature_set, ('P0', 'PL1', 'PR1', 'PL3'))
     batch = features_from_recording(hpv, imu, spec, RATE_HZ)
     assert batch.shape == (len(hpv), spec.n_features)
-    np.testing.assert_array_equal(streamed(spec, hpv, imu), batch)
+    np.testing.assert_array_equal(streamed([spec], hpv, imu)[0], batch)
     warmup = spec.warmup_samples(RATE_HZ)
     assert np.isnan(batch[:warmup]).all()
     assert np.isfinite(batch[warmup:140]).all()
+
+
+def test_one_stream_of_several_specs_equals_each_spec_in_batch():
+    hpv, imu = wake_like()
+    hpv[60, 4] = np.nan
+    specs = [FeatureSpec('sample', ('PL2', 'P0')), FeatureSpec('window', SENSORS),
+             FeatureSpec('window+imu', SENSORS), FeatureSpec('window', ('PR1', 'P0'), 1.0),
+             FeatureSpec('window+imu', ('PR1', 'P0'), 1.0)]
+    # The stream is told the IMU is missing; the batch sees NaN readings there.
+    missing_imu = range(100, 103)
+    stream = StreamFeatures(specs, RATE_HZ)
+    rows = [stream.push(h, None if t in missing_imu else i)
+            for t, (h, i) in enumerate(zip(hpv, imu))]
+    imu_nan = imu.copy()
+    imu_nan[list(missing_imu)] = np.nan
+    for index, spec in enumerate(specs):
+        batch = features_from_recording(hpv, imu_nan, spec, RATE_HZ)
+        warmup = stream.warmup_samples[index]
+        got = np.array([row[index] for row in rows[warmup:]])
+        np.testing.assert_array_equal(got, batch[warmup:])
+    assert np.isnan(rows[110][2][-3:]).all() and np.isfinite(rows[205][2]).all()
+    # After a reset every window fills again from scratch.
+    stream.reset()
+    again = [stream.push(h, i) for h, i in zip(hpv[:60], imu[:60])]
+    assert again[48][3] is None and again[49][3] is not None and again[59][1] is None
+    np.testing.assert_array_equal(
+        again[49][3], features_from_recording(hpv[:60], imu[:60], specs[3], RATE_HZ)[49])
 
 
 def test_spec_round_trip_and_validation():
