@@ -17,6 +17,7 @@ and ``size_study.png``.
 """
 
 import argparse
+from dataclasses import replace
 import io
 import json
 from pathlib import Path
@@ -25,7 +26,7 @@ import sys
 from lateral_line_estimator.features import FEATURE_SETS, FeatureSpec
 from lateral_line_estimator.forest import PackedForest
 from lateral_line_estimator.layout import STATES
-from lateral_line_estimator.training import (ForestLimits, make_forest, state_file,
+from lateral_line_estimator.training import (ForestSettings, make_forest, state_file,
                                              training_rows)
 import numpy as np
 from sklearn.metrics import r2_score
@@ -53,7 +54,8 @@ def _compressed_bytes(trees):
 
 
 def size_curve(features, values, folds, spec, tree_counts=TREE_COUNTS,
-               size_limits=SIZE_LIMITS, random_state=0, progress=None, n_jobs=1):
+               size_limits=SIZE_LIMITS, random_state=0, progress=None, n_jobs=1,
+               settings=ForestSettings()):
     """
     Return one row per (size limit, tree count): grouped-CV ``r2``, ``mae``, ``size_mb``.
 
@@ -61,6 +63,7 @@ def size_curve(features, values, folds, spec, tree_counts=TREE_COUNTS,
     is each row's cross-validation fold (``training.cv_folds``); ``size_mb`` is the
     compressed size of the forest trained on all rows (what would ship), ``n_nodes``
     its node count, ``depth`` its deepest tree. ``progress`` is called after each chunk.
+    ``settings`` give the algorithm and split features (their size fields are replaced).
     """
     if any(count % CHUNK_TREES for count in tree_counts):
         raise ValueError(f'tree counts must be multiples of {CHUNK_TREES}, got {tree_counts}')
@@ -69,7 +72,8 @@ def size_curve(features, values, folds, spec, tree_counts=TREE_COUNTS,
               for fold in np.unique(folds)]
     rows = []
     for leaves, depth in size_limits:
-        limits = ForestLimits(n_estimators=CHUNK_TREES, max_leaf_nodes=leaves, max_depth=depth)
+        limits = replace(settings, n_estimators=CHUNK_TREES, max_leaf_nodes=leaves,
+                         max_depth=depth)
         summed = np.zeros(len(values))
         n_nodes = size_bytes = deepest = 0
         for chunk in range(chunks):
@@ -165,13 +169,14 @@ def write_markdown(result, path):
              f"{result['cv_splits']}-fold grouped cross-validation by recording; size is "
              'the compressed `.npz` of the forest trained on all rows; depth the deepest '
              'tree of that forest. Figure: size_study.png.', '',
-             '| state | features | trees | limit | nodes | depth | size (MB) | '
+             '| state | features, forest | trees | limit | nodes | depth | size (MB) | '
              'grouped-CV R^2 | MAE (SI) |',
              '|---|---|---|---|---|---|---|---|---|']
     for state, rows in result['curves'].items():
         spec = result['specs'][state]
         for row in rows:
-            lines.append(f"| {state} | {spec['feature_set']} ({len(spec['sensors'])} sensors) | "
+            lines.append(f"| {state} | {spec['feature_set']} ({len(spec['sensors'])} sensors), "
+                         f"{spec.get('algorithm', 'random_forest')} | "
                          f"{row['n_estimators']} | "
                          f"{limit_label(row['max_leaf_nodes'], row.get('max_depth'))} | "
                          f"{row['n_nodes']} | {row.get('depth', 'n/a')} | "
@@ -195,16 +200,29 @@ def _size_limit(text):
 
 
 def study_specs(args):
-    """Return ``{state: FeatureSpec}``: a bundle's (``--models``) or the options'."""
+    """
+    Return ``{state: (FeatureSpec, ForestSettings)}`` to measure.
+
+    With ``--models``, each state's features and forest algorithm as the bundle has
+    them; otherwise ``--feature-set`` on the sensors of ``--analysis`` / ``--sensors``,
+    with the study's random forest.
+    """
     if args.models is not None:
         from lateral_line_estimator.bundle import load_bundle
         bundle = load_bundle(args.models, states=args.states)
-        return {state: bundle.models[state].features for state in args.states}
+        specs = {}
+        for state in args.states:
+            model = bundle.models[state]
+            hyper = model.hyperparameters
+            specs[state] = (model.features, ForestSettings(
+                algorithm=hyper.get('algorithm', 'random_forest'),
+                max_features=hyper.get('max_features')))
+        return specs
     from lateral_line_estimator.commands.train import sensor_selection
     chosen = sensor_selection(args.analysis, args.sensors,
                               {state: (args.feature_set,) for state in args.states})
-    return {state: FeatureSpec(args.feature_set, chosen[state, args.feature_set][0],
-                               args.window_s) for state in args.states}
+    return {state: (FeatureSpec(args.feature_set, chosen[state, args.feature_set][0],
+                                args.window_s), ForestSettings()) for state in args.states}
 
 
 def main(argv=None):
@@ -236,12 +254,15 @@ def main(argv=None):
     curves = {}
     total = len(args.states) * len(args.limits) * (max(args.trees) // CHUNK_TREES)
     with tqdm(total=total, desc='size study', unit='chunk') as bar:
-        for state, spec in specs.items():
+        for state, (spec, forest) in specs.items():
             dataset = read_dataset(state_file(args.data, state))
             features, values, folds = training_rows(dataset, state, spec, args.cv_splits)
             curves[state] = size_curve(features, values, folds, spec, tuple(args.trees),
-                                       tuple(args.limits), args.seed, bar.update, args.n_jobs)
-    result = {'specs': {state: spec.to_dict() for state, spec in specs.items()},
+                                       tuple(args.limits), args.seed, bar.update, args.n_jobs,
+                                       forest)
+    result = {'specs': {state: dict(spec.to_dict(), algorithm=forest.algorithm,
+                                    max_features=forest.max_features)
+                        for state, (spec, forest) in specs.items()},
               'cv_splits': args.cv_splits, 'seed': args.seed, 'curves': curves,
               'choice': choose_limits(curves)}
     (args.out / 'size_study.json').write_text(json.dumps(result, indent=2) + '\n')

@@ -19,12 +19,21 @@ import numpy as np
 from sklearn.ensemble import RandomForestRegressor
 
 
-@dataclass(frozen=True)
-class ForestLimits:
-    """
-    Size limits of one random forest (sklearn's names; None = unlimited).
+#: Forest algorithms :class:`ForestSettings` may name.
+ALGORITHMS = ('random_forest', 'extra_trees')
 
-    The study grew 500 full trees; the robot's bundle has a size budget, and
+
+@dataclass(frozen=True)
+class ForestSettings:
+    """
+    How one state's forest is grown: algorithm, split features and size limits.
+
+    The defaults are the study's (METHOD.md): a random forest (bootstrap samples, the
+    best split) choosing among max(1, floor(k/3)) features per split (``max_features``
+    None), fully grown. ``extra_trees`` grows extremely randomised trees instead (all
+    rows, random split thresholds), which averages to a smoother function of the
+    features; ``max_features`` a fraction (0, 1] of the k features. Size limits use
+    scikit-learn's names (None = unlimited): the robot's bundle has a size budget, and
     :mod:`lateral_line_estimator.size_study` measures what limits cost in accuracy.
     """
 
@@ -32,24 +41,43 @@ class ForestLimits:
     max_leaf_nodes: int = None
     max_depth: int = None
     min_samples_leaf: int = 1
+    algorithm: str = 'random_forest'
+    max_features: float = None
+
+    def __post_init__(self):
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f'algorithm must be one of {list(ALGORITHMS)}, '
+                             f'got {self.algorithm!r}')
+        if self.max_features is not None and not 0 < self.max_features <= 1:
+            raise ValueError(f'max_features must be a fraction in (0, 1] or None (the '
+                             f"study's floor(k/3)), got {self.max_features!r}")
+
+    def split_features(self, n_features):
+        """Return the number of features each split chooses among."""
+        if self.max_features is None:
+            return max(1, n_features // 3)
+        return max(1, int(round(self.max_features * n_features)))
+
+    @property
+    def bootstrap(self):
+        """Return True if each tree is grown on a bootstrap sample (random forests)."""
+        return self.algorithm == 'random_forest'
 
     def to_dict(self):
         """Plain dict for the manifest."""
         return asdict(self)
 
 
-def make_forest(n_features, limits=ForestLimits(), random_state=0, n_jobs=1):
-    """
-    Return an unfitted forest with the study's settings and the given size limits.
-
-    Each split chooses among max(1, floor(M/3)) random features on bootstrap samples,
-    as in the study (METHOD.md).
-    """
-    return RandomForestRegressor(
-        n_estimators=limits.n_estimators, max_leaf_nodes=limits.max_leaf_nodes,
-        max_depth=limits.max_depth, min_samples_leaf=limits.min_samples_leaf,
-        max_features=max(1, n_features // 3), bootstrap=True, random_state=random_state,
-        n_jobs=n_jobs)
+def make_forest(n_features, settings=ForestSettings(), random_state=0, n_jobs=1):
+    """Return an unfitted forest of ``settings`` for ``n_features`` features."""
+    from sklearn.ensemble import ExtraTreesRegressor
+    forest_class = (RandomForestRegressor if settings.algorithm == 'random_forest'
+                    else ExtraTreesRegressor)
+    return forest_class(
+        n_estimators=settings.n_estimators, max_leaf_nodes=settings.max_leaf_nodes,
+        max_depth=settings.max_depth, min_samples_leaf=settings.min_samples_leaf,
+        max_features=settings.split_features(n_features), bootstrap=settings.bootstrap,
+        random_state=random_state, n_jobs=n_jobs)
 
 
 def state_values(dataset, state):
@@ -140,13 +168,13 @@ def training_rows(dataset, state, spec, n_splits=5):
     return features[keep], state_values(dataset, state)[keep], folds
 
 
-def train_state_model(dataset, state, spec, limits=ForestLimits(), random_state=0,
+def train_state_model(dataset, state, spec, settings=ForestSettings(), random_state=0,
                       n_jobs=1, cv_splits=5, selection=None, dataset_name=''):
     """
     Train one state's forest and return its :class:`StateModel`.
 
     ``dataset`` is a study experiment file or a joint file (``datasets.read_dataset``);
-    ``spec`` the :class:`FeatureSpec`; ``limits`` the forest's :class:`ForestLimits`;
+    ``spec`` the :class:`FeatureSpec`; ``settings`` the forest's :class:`ForestSettings`;
     ``cv_splits`` the folds of the grouped cross-validation (0 skips it, for quick
     tests); ``selection`` how the sensors were chosen (recorded in the manifest).
     """
@@ -156,12 +184,12 @@ def train_state_model(dataset, state, spec, limits=ForestLimits(), random_state=
     features, values, folds = training_rows(dataset, state, spec, cv_splits)
     if len(values) == 0:
         raise ValueError(f'no complete feature rows for {state} in {dataset_name or "dataset"}')
-    forest = make_forest(spec.n_features, limits, random_state, n_jobs=n_jobs)
+    forest = make_forest(spec.n_features, settings, random_state, n_jobs=n_jobs)
     forest.fit(features, values)
     metrics = {'in_sample': regression_metrics(values, forest.predict(features))}
     if cv_splits:
         predicted = grouped_cv_predict(
-            make_forest(spec.n_features, limits, random_state, n_jobs=n_jobs),
+            make_forest(spec.n_features, settings, random_state, n_jobs=n_jobs),
             features, values, folds, cv_splits)
         metrics['grouped_cv'] = {**regression_metrics(values, predicted), 'n_splits': cv_splits}
     packed = PackedForest.from_sklearn(forest)
@@ -171,8 +199,9 @@ def train_state_model(dataset, state, spec, limits=ForestLimits(), random_state=
         features=spec, forest=packed,
         feature_min=features.min(axis=0), feature_max=features.max(axis=0),
         state_min=float(values.min()), state_max=float(values.max()), metrics=metrics,
-        hyperparameters={**limits.to_dict(), 'max_features': max(1, spec.n_features // 3),
-                         'bootstrap': True, 'random_state': random_state},
+        hyperparameters={**settings.to_dict(),
+                         'split_features': settings.split_features(spec.n_features),
+                         'bootstrap': settings.bootstrap, 'random_state': random_state},
         selection=dict(selection or {}),
         dataset={'file': dataset_name, 'rows': int(len(values)),
                  'recordings': int(len(np.unique(recording_groups(dataset))))})
@@ -182,7 +211,7 @@ def train_state_model(dataset, state, spec, limits=ForestLimits(), random_state=
 FEATURE_SET_RULE = 'highest grouped-CV R^2 (whole recordings held out)'
 
 
-def best_state_model(dataset, state, candidates, limits=ForestLimits(), random_state=0,
+def best_state_model(dataset, state, candidates, settings=ForestSettings(), random_state=0,
                      n_jobs=1, cv_splits=5, dataset_name='', report=None):
     """
     Train one state on each candidate feature spec; return the best :class:`StateModel`.
@@ -199,7 +228,7 @@ def best_state_model(dataset, state, candidates, limits=ForestLimits(), random_s
                          f'(cv_splits >= 2), got {cv_splits}')
     best, comparison = None, {}
     for spec, selection in candidates:
-        model = train_state_model(dataset, state, spec, limits, random_state, n_jobs,
+        model = train_state_model(dataset, state, spec, settings, random_state, n_jobs,
                                   cv_splits, selection, dataset_name)
         cv = model.metrics.get('grouped_cv')
         comparison[spec.feature_set] = {

@@ -23,7 +23,7 @@ from lateral_line_estimator.recording import record_bag, RecordSettings
 from lateral_line_estimator.schedule import Schedule
 from lateral_line_estimator.sim import FlumeSimulator
 from lateral_line_estimator.sim.study import experiment_jobs, simulate_table, StudyProtocol
-from lateral_line_estimator.training import ForestLimits, train_state_model
+from lateral_line_estimator.training import ForestSettings, train_state_model
 import numpy as np
 import pytest
 
@@ -56,7 +56,7 @@ def small_bundle_dir(tmp_path_factory):
                 metadata={'rate_hz': RATE_HZ, 'smoothing': PROTOCOL.smoothing.to_dict(),
                           'tare_samples': PROTOCOL.tare_samples})
             models[state] = train_state_model(
-                dataset, state, spec, ForestLimits(n_estimators=12, max_leaf_nodes=128),
+                dataset, state, spec, ForestSettings(n_estimators=12, max_leaf_nodes=128),
                 cv_splits=0, dataset_name=f'{state} (test)')
         path = tmp_path_factory.mktemp('bundle')
         write_bundle(path, models, PROTOCOL.pretreatment, {'directory': 'test',

@@ -14,7 +14,7 @@ from lateral_line_estimator.features import features_from_recording, FeatureSpec
 from lateral_line_estimator.layout import NOMINAL, STATE_SPECS
 from lateral_line_estimator.pretreatment import pretreat_recording, PretreatmentSettings
 from lateral_line_estimator.sim import FlumeSimulator
-from lateral_line_estimator.training import ForestLimits, train_state_model
+from lateral_line_estimator.training import ForestSettings, train_state_model
 import numpy as np
 
 RATE_HZ = 50.0
@@ -28,7 +28,7 @@ SPECS = {
     'f': FeatureSpec('window', ('P0', 'PL1', 'PR1'), window_s=2.0),
     'alpha': FeatureSpec('sample', ('P0', 'PL1', 'PR1', 'PL2', 'PR2')),
 }
-LIMITS = ForestLimits(n_estimators=12, max_leaf_nodes=128)
+LIMITS = ForestSettings(n_estimators=12, max_leaf_nodes=128)
 
 _cache = {}
 

@@ -6,7 +6,7 @@ from lateral_line_estimator import cli
 from lateral_line_estimator.bundle import write_bundle
 from lateral_line_estimator.datasets import read_dataset
 from lateral_line_estimator.features import FeatureSpec
-from lateral_line_estimator.training import ForestLimits, pretreatment_of, train_state_model
+from lateral_line_estimator.training import ForestSettings, pretreatment_of, train_state_model
 import pytest
 
 SMALL = ['--recordings', '1', '--samples', '100', '--lead-in-s', '2', '--warmup-s', '3',
@@ -27,7 +27,7 @@ def bundle_and_data(tmp_path_factory):
     for state, sensors in (('alpha', ('P0', 'PL1', 'PR1')), ('beta', ('P0', 'PL1', 'PL2'))):
         dataset = read_dataset(train_dir / f'{state}.csv')
         models[state] = train_state_model(dataset, state, FeatureSpec('sample', sensors),
-                                          ForestLimits(10, max_leaf_nodes=256), cv_splits=0)
+                                          ForestSettings(10, max_leaf_nodes=256), cv_splits=0)
     bundle_dir = tmp_path_factory.mktemp('bundle')
     metadata = dataset.metadata
     write_bundle(bundle_dir, models, pretreatment_of(metadata),

@@ -9,7 +9,7 @@ from lateral_line_estimator.features import features_from_recording, FeatureSpec
 from lateral_line_estimator.layout import NOMINAL
 from lateral_line_estimator.pretreatment import StreamPretreatment
 from lateral_line_estimator.sim.study import simulate_recording, StudyProtocol
-from lateral_line_estimator.training import (dataset_features, ForestLimits, pretreatment_of,
+from lateral_line_estimator.training import (dataset_features, ForestSettings, pretreatment_of,
                                              recording_groups, train_state_model)
 import numpy as np
 import pytest
@@ -52,7 +52,7 @@ def test_features_follow_recordings_and_sample_order(study_dir):
 def test_train_state_model_records_both_metrics(study_dir):
     dataset = read_dataset(study_dir / 'alpha.csv')
     spec = FeatureSpec('sample', ('P0', 'PL1', 'PR1', 'PL2'))
-    model = train_state_model(dataset, 'alpha', spec, ForestLimits(8, max_leaf_nodes=128),
+    model = train_state_model(dataset, 'alpha', spec, ForestSettings(8, max_leaf_nodes=128),
                               cv_splits=2, dataset_name='alpha.csv')
     in_sample, grouped = model.metrics['in_sample'], model.metrics['grouped_cv']
     assert in_sample['n'] == grouped['n'] == len(dataset)
@@ -63,7 +63,7 @@ def test_train_state_model_records_both_metrics(study_dir):
     assert model.forest.n_trees == 8 and model.forest.n_features == 4
     np.testing.assert_array_equal(model.feature_min, dataset.hpv[:, [0, 1, 5, 2]].min(axis=0))
     with pytest.raises(ValueError, match='not'):
-        train_state_model(dataset, 'd', spec, ForestLimits(2), cv_splits=0)
+        train_state_model(dataset, 'd', spec, ForestSettings(2), cv_splits=0)
 
 
 def test_train_command_writes_a_loadable_bundle(study_dir, tmp_path, capsys):
@@ -101,10 +101,34 @@ def test_train_command_keeps_the_best_feature_set_by_grouped_cv(study_dir, tmp_p
     assert choice['chosen'] == best == entry['features']['feature_set']
     assert entry['metrics']['grouped_cv']['r2'] == candidates[best]['grouped_cv_r2']
     assert entry['hyperparameters']['max_depth'] == 5 and entry['forest']['max_depth'] <= 5
+    assert entry['hyperparameters']['algorithm'] == 'random_forest'
+    assert entry['hyperparameters']['bootstrap'] is True
     assert capsys.readouterr().out.count('grouped-CV R^2') == 3
     assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
                      '--sensors', 'all', '--features', 'all', '--cv-splits', '0']) == 1
     assert 'needs --cv-splits' in capsys.readouterr().err
+
+
+def test_extra_trees_train_and_pack_exactly(study_dir, tmp_path):
+    out = tmp_path / 'models'
+    assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'alpha',
+                     '--sensors', 'alpha=P0,PL1,PR1,PL2', '--forest', 'extra_trees',
+                     '--max-features', '1.0', '--n-estimators', '6', '--cv-splits', '2']) == 0
+    bundle = load_bundle(out)
+    hyper = bundle.models['alpha'].hyperparameters
+    assert hyper['algorithm'] == 'extra_trees' and hyper['max_features'] == 1.0
+    assert hyper['split_features'] == 4 and hyper['bootstrap'] is False
+    dataset = read_dataset(study_dir / 'alpha.csv')
+    model = train_state_model(dataset, 'alpha', bundle.models['alpha'].features,
+                              ForestSettings(6, algorithm='extra_trees', max_features=1.0),
+                              cv_splits=0)
+    rows = dataset.hpv[:50, [0, 1, 5, 2]]
+    np.testing.assert_array_equal(model.forest.predict(rows),
+                                  bundle.models['alpha'].forest.predict(rows))
+    with pytest.raises(ValueError, match='algorithm'):
+        ForestSettings(algorithm='boosting')
+    with pytest.raises(ValueError, match='fraction'):
+        ForestSettings(max_features=3)
 
 
 def test_train_command_needs_sensors(study_dir, tmp_path, capsys):

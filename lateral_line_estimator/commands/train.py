@@ -14,8 +14,8 @@ from pathlib import Path
 from lateral_line_estimator.bundle import write_bundle
 from lateral_line_estimator.features import DEFAULT_WINDOW_S, FEATURE_SETS, FeatureSpec
 from lateral_line_estimator.layout import SENSORS, STATES
-from lateral_line_estimator.training import (best_state_model, dataset_info, ForestLimits,
-                                             pretreatment_of, state_file)
+from lateral_line_estimator.training import (ALGORITHMS, best_state_model, dataset_info,
+                                             ForestSettings, pretreatment_of, state_file)
 from tqdm import tqdm
 
 
@@ -63,6 +63,10 @@ def feature_sets_of(texts, states):
     return chosen
 
 
+def _max_features(text):
+    return None if text == 'third' else float(text)
+
+
 def _optional_int(text):
     return None if text.lower() in ('none', 'unlimited') else int(text)
 
@@ -97,7 +101,15 @@ def register(subparsers):
                              'win (default: sample, as in the study)')
     parser.add_argument('--window-s', type=float, default=DEFAULT_WINDOW_S,
                         help='window of the window feature sets, s (default: %(default)s)')
-    parser.add_argument('--n-estimators', type=int, default=ForestLimits.n_estimators,
+    parser.add_argument('--forest', choices=ALGORITHMS, default='random_forest',
+                        help="forest algorithm: the study's random forest, or extremely "
+                             'randomised trees (default: %(default)s)')
+    parser.add_argument('--max-features', type=_max_features, default=None,
+                        metavar='FRACTION|third',
+                        help='features each split chooses among: a fraction of the k '
+                             "features, or 'third' for the study's max(1, floor(k/3)) "
+                             '(default: third)')
+    parser.add_argument('--n-estimators', type=int, default=ForestSettings.n_estimators,
                         help='trees per forest (default: %(default)s)')
     parser.add_argument('--max-leaf-nodes', type=_optional_int, default=None,
                         help='leaf limit per tree, or "none" (default: none)')
@@ -160,8 +172,9 @@ def run(args):
         raise ValueError(f'--features {ALL_FEATURE_SETS} chooses by grouped-CV R^2: it needs '
                          '--cv-splits of 2 or more')
     chosen = sensor_selection(args.analysis, args.sensors, feature_sets)
-    limits = ForestLimits(n_estimators=args.n_estimators, max_leaf_nodes=args.max_leaf_nodes,
-                          max_depth=args.max_depth, min_samples_leaf=args.min_samples_leaf)
+    forest = ForestSettings(n_estimators=args.n_estimators, max_leaf_nodes=args.max_leaf_nodes,
+                            max_depth=args.max_depth, min_samples_leaf=args.min_samples_leaf,
+                            algorithm=args.forest, max_features=args.max_features)
     models = {}
     pretreatment = metadata = None
     joint = read_dataset(args.data / 'joint.csv') if args.protocol == 'joint' else None
@@ -176,7 +189,7 @@ def run(args):
             window_s = None if feature_set == 'sample' else args.window_s
             candidates.append((FeatureSpec(feature_set, sensors, window_s), selection))
         models[state] = best_state_model(
-            dataset, state, candidates, limits, random_state=args.seed, n_jobs=args.n_jobs,
+            dataset, state, candidates, forest, random_state=args.seed, n_jobs=args.n_jobs,
             cv_splits=args.cv_splits, dataset_name=path.name, report=tqdm.write)
     write_bundle(args.out, models, pretreatment, dataset_info(args.data, metadata))
     print(f'wrote {args.out}/manifest.json and {len(models)} forest file(s)')
