@@ -91,6 +91,13 @@ class FeatureSpec:
         return self.feature_set == 'window+imu'
 
     @property
+    def label(self):
+        """Return a short name: the feature set, with the window for window sets."""
+        if self.feature_set == 'sample':
+            return self.feature_set
+        return f'{self.feature_set} {self.window_s:g} s'
+
+    @property
     def assumptions(self):
         """Return what a model on these features takes for granted (manifest text)."""
         if not self.uses_imu:

@@ -216,6 +216,8 @@ def best_state_model(dataset, state, candidates, settings=ForestSettings(), rand
     """
     Train one state on each candidate feature spec; return the best :class:`StateModel`.
 
+    Candidates may differ in feature set, sensors and window length.
+
     ``candidates`` are ``(FeatureSpec, selection record)`` pairs. With one candidate it
     is simply trained; with several, each is trained with grouped cross-validation and
     the one with the highest grouped-CV R^2 wins (ties: the earlier). The winner's
@@ -231,20 +233,21 @@ def best_state_model(dataset, state, candidates, settings=ForestSettings(), rand
         model = train_state_model(dataset, state, spec, settings, random_state, n_jobs,
                                   cv_splits, selection, dataset_name)
         cv = model.metrics.get('grouped_cv')
-        comparison[spec.feature_set] = {
+        comparison[spec.label] = {
+            'feature_set': spec.feature_set, 'window_s': spec.window_s,
             'sensors': list(spec.sensors),
             **{f'{kind}_{name}': model.metrics[kind][name]
                for kind in ('in_sample', 'grouped_cv') if kind in model.metrics
                for name in ('r2', 'mae')}}
         if report is not None:
-            report(f'{state}: {spec.feature_set} on {list(spec.sensors)}, in-sample R^2 '
+            report(f'{state}: {spec.label} on {list(spec.sensors)}, in-sample R^2 '
                    f'{model.metrics["in_sample"]["r2"]:.4f}'
                    + (f', grouped-CV R^2 {cv["r2"]:.4f}' if cv else ''))
         if best is None or (len(candidates) > 1 and cv['r2'] > best.metrics['grouped_cv']['r2']):
             best = model
     if len(candidates) == 1:
         return best
-    choice = {'rule': FEATURE_SET_RULE, 'chosen': best.features.feature_set,
+    choice = {'rule': FEATURE_SET_RULE, 'chosen': best.features.label,
               'candidates': comparison}
     return replace(best, selection={**best.selection, 'feature_set_choice': choice})
 

@@ -28,8 +28,21 @@ def test_checksums_and_size_budget():
     for state, entry in manifest['states'].items():
         data = (MODELS / entry['file']).read_bytes()
         assert hashlib.sha256(data).hexdigest() == entry['sha256'], state
-    total = sum(path.stat().st_size for path in MODELS.iterdir() if path.is_file())
+    total = sum(path.stat().st_size for path in MODELS.rglob('*') if path.is_file())
     assert total < 25e6
+
+
+def test_roll_and_pitch_models_state_their_assumption_and_have_pressure_only_twins(bundle):
+    for state in ('beta', 'gamma'):
+        entry = bundle.manifest['states'][state]
+        if bundle.models[state].features.uses_imu:
+            assert 'leader stays level' in entry['assumptions'][0]
+    pressure_only = load_bundle(MODELS / 'pressure_only')
+    assert tuple(pressure_only.models) == ('beta', 'gamma')
+    assert pressure_only.pretreatment == bundle.pretreatment
+    for state, model in pressure_only.models.items():
+        assert not model.features.uses_imu, state
+        assert pressure_only.manifest['states'][state]['assumptions'] == []
 
 
 def test_accuracy_on_fresh_simulated_data_matches_the_manifest(bundle, tmp_path, capsys):

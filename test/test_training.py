@@ -96,9 +96,10 @@ def test_train_command_keeps_the_best_feature_set_by_grouped_cv(study_dir, tmp_p
     entry = json.loads((out / 'manifest.json').read_text())['states']['d']
     choice = entry['selection']['feature_set_choice']
     candidates = choice['candidates']
-    assert list(candidates) == ['sample', 'window', 'window+imu']
+    assert list(candidates) == ['sample', 'window 1 s', 'window+imu 1 s']
     best = max(candidates, key=lambda name: candidates[name]['grouped_cv_r2'])
-    assert choice['chosen'] == best == entry['features']['feature_set']
+    assert choice['chosen'] == best
+    assert candidates[best]['feature_set'] == entry['features']['feature_set']
     assert entry['metrics']['grouped_cv']['r2'] == candidates[best]['grouped_cv_r2']
     assert entry['hyperparameters']['max_depth'] == 5 and entry['forest']['max_depth'] <= 5
     assert entry['hyperparameters']['algorithm'] == 'random_forest'
@@ -107,6 +108,16 @@ def test_train_command_keeps_the_best_feature_set_by_grouped_cv(study_dir, tmp_p
     assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
                      '--sensors', 'all', '--features', 'all', '--cv-splits', '0']) == 1
     assert 'needs --cv-splits' in capsys.readouterr().err
+    # Window lengths are candidates too, per state.
+    assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
+                     'alpha', '--sensors', 'all', '--features', 'd=window',
+                     '--window-s', '9', '--window-s', 'd=0.8,1.2', '--n-estimators', '4',
+                     '--cv-splits', '2']) == 0
+    states = json.loads((out / 'manifest.json').read_text())['states']
+    assert list(states['d']['selection']['feature_set_choice']['candidates']) == [
+        'window 0.8 s', 'window 1.2 s']
+    assert states['d']['features']['window_s'] in (0.8, 1.2)
+    assert 'feature_set_choice' not in states['alpha']['selection']  # sample: one candidate
 
 
 def test_extra_trees_train_and_pack_exactly(study_dir, tmp_path):

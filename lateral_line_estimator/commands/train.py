@@ -63,6 +63,25 @@ def feature_sets_of(texts, states):
     return chosen
 
 
+def windows_of(texts, states):
+    """Return ``{state: candidate window lengths in s}`` from ``--window-s`` values."""
+    chosen = dict.fromkeys(states, (DEFAULT_WINDOW_S,))
+    for text in texts:
+        state, separator, seconds = text.rpartition('=')
+        try:
+            windows = tuple(dict.fromkeys(float(part) for part in seconds.split(',')))
+        except ValueError:
+            raise ValueError(f'--window-s takes SECONDS[,...] or STATE=SECONDS[,...], '
+                             f'got {text!r}') from None
+        if not separator:
+            chosen = dict.fromkeys(states, windows)
+        elif state not in STATES:
+            raise ValueError(f'--window-s: unknown state {state!r}; known: {STATES}')
+        elif state in chosen:
+            chosen[state] = windows
+    return chosen
+
+
 def _max_features(text):
     return None if text == 'third' else float(text)
 
@@ -99,8 +118,12 @@ def register(subparsers):
                              f'several (comma-separated, or "{ALL_FEATURE_SETS}") train each '
                              'and keep the best by grouped-CV R^2; repeatable, later ones '
                              'win (default: sample, as in the study)')
-    parser.add_argument('--window-s', type=float, default=DEFAULT_WINDOW_S,
-                        help='window of the window feature sets, s (default: %(default)s)')
+    parser.add_argument('--window-s', action='append', default=[],
+                        metavar='SECONDS[,...]|STATE=SECONDS[,...]',
+                        help='window of the window feature sets, s, of every state or of '
+                             'one; several (comma-separated) are candidates like several '
+                             'feature sets; repeatable, later ones win (default: '
+                             f'{DEFAULT_WINDOW_S})')
     parser.add_argument('--forest', choices=ALGORITHMS, default='random_forest',
                         help="forest algorithm: the study's random forest, or extremely "
                              'randomised trees (default: %(default)s)')
@@ -168,9 +191,14 @@ def run(args):
     """Train the requested states and write the bundle."""
     from lateral_line_estimator.datasets import read_dataset
     feature_sets = feature_sets_of(args.features, args.states)
-    if args.cv_splits == 0 and any(len(sets) > 1 for sets in feature_sets.values()):
-        raise ValueError(f'--features {ALL_FEATURE_SETS} chooses by grouped-CV R^2: it needs '
-                         '--cv-splits of 2 or more')
+    windows = windows_of(args.window_s, args.states)
+    specs = {state: [(feature_set, window_s)
+                     for feature_set in feature_sets[state]
+                     for window_s in ((None,) if feature_set == 'sample' else windows[state])]
+             for state in args.states}
+    if args.cv_splits == 0 and any(len(candidates) > 1 for candidates in specs.values()):
+        raise ValueError('several feature sets or windows are chosen between by grouped-CV '
+                         'R^2: that needs --cv-splits of 2 or more')
     chosen = sensor_selection(args.analysis, args.sensors, feature_sets)
     forest = ForestSettings(n_estimators=args.n_estimators, max_leaf_nodes=args.max_leaf_nodes,
                             max_depth=args.max_depth, min_samples_leaf=args.min_samples_leaf,
@@ -184,9 +212,8 @@ def run(args):
         if pretreatment is None:
             pretreatment, metadata = pretreatment_of(dataset.metadata), dataset.metadata
         candidates = []
-        for feature_set in feature_sets[state]:
+        for feature_set, window_s in specs[state]:
             sensors, selection = chosen[state, feature_set]
-            window_s = None if feature_set == 'sample' else args.window_s
             candidates.append((FeatureSpec(feature_set, sensors, window_s), selection))
         models[state] = best_state_model(
             dataset, state, candidates, forest, random_state=args.seed, n_jobs=args.n_jobs,
