@@ -207,31 +207,37 @@ def train_state_model(dataset, state, spec, settings=ForestSettings(), random_st
                  'recordings': int(len(np.unique(recording_groups(dataset))))})
 
 
-#: How :func:`best_state_model` chooses among feature sets (recorded in the manifest).
-FEATURE_SET_RULE = 'highest grouped-CV R^2 (whole recordings held out)'
+#: A candidate this close to the best grouped-CV R^2 counts as good as the best: the
+#: simplest such one wins, since a smaller gain does not pay for a longer warm-up or a
+#: dependency on the IMU.
+CHOICE_TOLERANCE_R2 = 0.001
+#: How :func:`best_state_model` chooses among candidates (recorded in the manifest).
+FEATURE_SET_RULE = (f'the first candidate (simplest: sample, window, window+imu; shorter '
+                    f'windows first) within {CHOICE_TOLERANCE_R2} of the highest grouped-CV '
+                    'R^2 (whole recordings held out)')
 
 
 def best_state_model(dataset, state, candidates, settings=ForestSettings(), random_state=0,
                      n_jobs=1, cv_splits=5, dataset_name='', report=None):
     """
-    Train one state on each candidate feature spec; return the best :class:`StateModel`.
+    Train one state on each candidate feature spec; return the chosen :class:`StateModel`.
 
-    Candidates may differ in feature set, sensors and window length.
-
-    ``candidates`` are ``(FeatureSpec, selection record)`` pairs. With one candidate it
-    is simply trained; with several, each is trained with grouped cross-validation and
-    the one with the highest grouped-CV R^2 wins (ties: the earlier). The winner's
-    ``selection`` then holds ``feature_set_choice``: the rule and every candidate's
-    in-sample and grouped-CV R^2 and MAE, so the manifest shows the comparison.
-    ``report`` (e.g. ``print``) receives one line per trained candidate.
+    ``candidates`` are ``(FeatureSpec, selection record)`` pairs, simplest first; they
+    may differ in feature set, sensors and window length. With one candidate it is
+    simply trained; with several, each is trained with grouped cross-validation and the
+    first within :data:`CHOICE_TOLERANCE_R2` of the best grouped-CV R^2 wins. Its
+    ``selection`` then holds ``feature_set_choice``: the rule, the chosen candidate's
+    label and every candidate's in-sample and grouped-CV R^2 and MAE, so the manifest
+    shows the comparison. ``report`` (e.g. ``print``) receives one line per candidate.
     """
     if len(candidates) > 1 and cv_splits < 2:
         raise ValueError('choosing a feature set needs grouped cross-validation '
                          f'(cv_splits >= 2), got {cv_splits}')
-    best, comparison = None, {}
+    models, comparison = [], {}
     for spec, selection in candidates:
         model = train_state_model(dataset, state, spec, settings, random_state, n_jobs,
                                   cv_splits, selection, dataset_name)
+        models.append(model)
         cv = model.metrics.get('grouped_cv')
         comparison[spec.label] = {
             'feature_set': spec.feature_set, 'window_s': spec.window_s,
@@ -243,13 +249,14 @@ def best_state_model(dataset, state, candidates, settings=ForestSettings(), rand
             report(f'{state}: {spec.label} on {list(spec.sensors)}, in-sample R^2 '
                    f'{model.metrics["in_sample"]["r2"]:.4f}'
                    + (f', grouped-CV R^2 {cv["r2"]:.4f}' if cv else ''))
-        if best is None or (len(candidates) > 1 and cv['r2'] > best.metrics['grouped_cv']['r2']):
-            best = model
-    if len(candidates) == 1:
-        return best
-    choice = {'rule': FEATURE_SET_RULE, 'chosen': best.features.label,
+    if len(models) == 1:
+        return models[0]
+    best_r2 = max(model.metrics['grouped_cv']['r2'] for model in models)
+    chosen = next(model for model in models
+                  if model.metrics['grouped_cv']['r2'] >= best_r2 - CHOICE_TOLERANCE_R2)
+    choice = {'rule': FEATURE_SET_RULE, 'chosen': chosen.features.label,
               'candidates': comparison}
-    return replace(best, selection={**best.selection, 'feature_set_choice': choice})
+    return replace(chosen, selection={**chosen.selection, 'feature_set_choice': choice})
 
 
 def dataset_info(data_dir, metadata):

@@ -20,6 +20,7 @@ driver never receives stale frames.
 """
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -364,6 +365,9 @@ def run(args, stop):
         terminal.create()
     clock = RealTimeClock()
     count = 0
+    # Set-up objects (simulator, scipy) never become garbage: keep full collections,
+    # which would delay frames, from walking them.
+    gc.freeze()
     try:
         while not stop():
             for frame in source.frames():

@@ -9,7 +9,8 @@ from lateral_line_estimator.features import features_from_recording, FeatureSpec
 from lateral_line_estimator.layout import NOMINAL
 from lateral_line_estimator.pretreatment import StreamPretreatment
 from lateral_line_estimator.sim.study import simulate_recording, StudyProtocol
-from lateral_line_estimator.training import (dataset_features, ForestSettings, pretreatment_of,
+from lateral_line_estimator.training import (CHOICE_TOLERANCE_R2, dataset_features,
+                                             ForestSettings, pretreatment_of,
                                              recording_groups, train_state_model)
 import numpy as np
 import pytest
@@ -97,10 +98,12 @@ def test_train_command_keeps_the_best_feature_set_by_grouped_cv(study_dir, tmp_p
     choice = entry['selection']['feature_set_choice']
     candidates = choice['candidates']
     assert list(candidates) == ['sample', 'window 1 s', 'window+imu 1 s']
-    best = max(candidates, key=lambda name: candidates[name]['grouped_cv_r2'])
-    assert choice['chosen'] == best
-    assert candidates[best]['feature_set'] == entry['features']['feature_set']
-    assert entry['metrics']['grouped_cv']['r2'] == candidates[best]['grouped_cv_r2']
+    best_r2 = max(candidate['grouped_cv_r2'] for candidate in candidates.values())
+    chosen = next(name for name, candidate in candidates.items()
+                  if candidate['grouped_cv_r2'] >= best_r2 - CHOICE_TOLERANCE_R2)
+    assert choice['chosen'] == chosen
+    assert candidates[chosen]['feature_set'] == entry['features']['feature_set']
+    assert entry['metrics']['grouped_cv']['r2'] == candidates[chosen]['grouped_cv_r2']
     assert entry['hyperparameters']['max_depth'] == 5 and entry['forest']['max_depth'] <= 5
     assert entry['hyperparameters']['algorithm'] == 'random_forest'
     assert entry['hyperparameters']['bootstrap'] is True

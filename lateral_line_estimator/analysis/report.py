@@ -220,8 +220,9 @@ def _comparison_section(experiments, feature_sets):
         rows.append(row)
     return ["## Feature sets side by side (RF at each set's own M_r)", '',
             'Each feature set gets its own M sweep and M_r (the same rule). In bold, per '
-            'state, the highest grouped-CV R^2 (`lateral-line train --features all` makes '
-            'the same choice again with the forests of the bundle). The gap between the '
+            'state, the highest grouped-CV R^2 (`lateral-line train --features all` '
+            're-scores the candidates with the forests of the bundle and keeps the simplest '
+            'within 0.001 of the best). The gap between the '
             'in-sample and grouped-CV columns is what scoring on the training samples '
             'hides.', '', *_table(header, rows), '']
 

@@ -69,7 +69,7 @@ def windows_of(texts, states):
     for text in texts:
         state, separator, seconds = text.rpartition('=')
         try:
-            windows = tuple(dict.fromkeys(float(part) for part in seconds.split(',')))
+            windows = tuple(sorted({float(part) for part in seconds.split(',')}))
         except ValueError:
             raise ValueError(f'--window-s takes SECONDS[,...] or STATE=SECONDS[,...], '
                              f'got {text!r}') from None

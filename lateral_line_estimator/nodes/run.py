@@ -4,8 +4,14 @@ The start-up and shutdown every node's ``main`` shares: init, run, clean exit, e
 ``rclpy.init`` installs rclpy's SIGINT and SIGTERM handlers, so both end a node like
 Ctrl-C does: a clean shutdown and exit code 0. An error the node raises while it is
 built or run exits with code 1 after one message.
+
+Once the node is built, everything alive (modules, the model bundle, the node) is moved
+out of the garbage collector's generations (``gc.freeze``): the collector then no
+longer walks those tens of thousands of objects on every full collection, a pause of
+about 10 ms on the test host that showed in the latency tail (benchmarks/README.md).
 """
 
+import gc
 import sys
 
 import rclpy
@@ -26,6 +32,7 @@ def run_node(name, node_factory, args=None, errors=(ValueError,), report=None,
     node = None
     try:
         node = node_factory()
+        gc.freeze()
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
