@@ -20,7 +20,6 @@ import io
 import statistics
 import time
 
-from lateral_line_estimator import forest as forest_module
 from lateral_line_estimator.forest import ForestSet, PackedForest
 from lateral_line_estimator.layout import STATE_SPECS, STATES
 import numpy as np
@@ -130,13 +129,15 @@ def run_config(name, params, args):
     print(f'  ForestSet.predict_one     : {set_s * 1e3:8.3f} ms per update '
           f'({sklearn_all_s / set_s:.0f}x faster, max |diff| {worst:.1e})')
     print('  ablation, ForestSet.predict_one by settled-pair check interval (levels):')
-    default = forest_module._CHECK_EVERY
-    for every in (1, 2, 3, 4, 8, 10 ** 9):
-        forest_module._CHECK_EVERY = every
-        label = 'never' if every == 10 ** 9 else str(every)
+    evaluator = forest_set._evaluator
+    default = evaluator.check_every
+    for every in (1, 2, 3, 4, 8, evaluator.depth + 1):
+        evaluator.check_every = every
+        label = 'never' if every > evaluator.depth else str(every)
         seconds = median_seconds(lambda: forest_set.predict_one(samples), args.calls)
-        print(f'    {label:>5}: {seconds * 1e3:.3f} ms')
-    forest_module._CHECK_EVERY = default
+        print(f'    {label:>5}: {seconds * 1e3:.3f} ms'
+              + (' (default for this depth)' if every == default else ''))
+    evaluator.check_every = default
 
 
 def main(argv=None):

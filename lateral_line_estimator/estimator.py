@@ -158,19 +158,16 @@ class OnlineEstimator:
     (the tare length and the attitude correction do not change what the features mean);
     ``smoothing`` (a ``SmoothingSettings``) must equal the bundle's, because the forests
     were trained on that smoothing. ``range_margin`` widens each feature's training
-    range by that fraction of its span before ``OUT_OF_RANGE`` is raised. ``predictor``
-    replaces the forests' evaluator: a callable {state: features (k,)} -> {state: (mean,
-    std)}, given every state each frame (NaN features where a state has none; their
-    output is ignored), as :meth:`ForestSet.predict_one` is; the bench passes
-    scikit-learn's. With ``tare_at_start`` a tare starts with the first frame;
-    otherwise estimates stay ``NOT_TARED`` until :meth:`request_tare`. A stamp more than
+    range by that fraction of its span before ``OUT_OF_RANGE`` is raised. With
+    ``tare_at_start`` a tare starts with the first frame; otherwise estimates stay
+    ``NOT_TARED`` until :meth:`request_tare`. A stamp more than
     ``max_gap_s`` (s) after the previous one (the stream stopped: a cable, a restarted
     driver) restarts the feature windows and aggregation, counted in :attr:`gaps`.
     """
 
     def __init__(self, bundle, states=None, aggregation='median', aggregation_samples=25,
                  tare_samples=None, hydrostatic_compensation=None, smoothing=None,
-                 range_margin=0.5, predictor=None, geometry=None, tare_at_start=True,
+                 range_margin=0.5, geometry=None, tare_at_start=True,
                  max_gap_s=0.5):
         states = tuple(bundle.models) if states is None or len(states) == 0 else tuple(states)
         missing = [state for state in states if state not in bundle.models]
@@ -212,6 +209,8 @@ class OnlineEstimator:
         sizes = [model.features.n_features for model in self._models.values()]
         self._starts = np.cumsum([0] + sizes[:-1])
         self._slices = [slice(start, start + size) for start, size in zip(self._starts, sizes)]
+        #: Where each state's features sit in the vector given to the predictor.
+        self.feature_slices = dict(zip(self.states, self._slices))
         self._no_features = [np.full(size, np.nan) for size in sizes]
         low, high = [], []
         for model in self._models.values():
@@ -226,8 +225,12 @@ class OnlineEstimator:
         # need when it is on; otherwise only states with IMU features need it.
         self._needs_imu = np.array([settings.hydrostatic_compensation or model.features.uses_imu
                                     for model in self._models.values()])
-        self.predict = predictor or ForestSet(
-            {state: model.forest for state, model in self._models.items()}).predict_one
+        #: The predictor: every state's features laid end to end in :attr:`states` order
+        #: (:attr:`feature_slices`; NaN where a state has none, its output then ignored)
+        #: -> (means, stds) per state, as :meth:`ForestSet.predict_vector`. The bench
+        #: replaces it with scikit-learn's.
+        self.predict = ForestSet(
+            {state: model.forest for state, model in self._models.items()}).predict_vector
         self.max_gap_ns = int(max_gap_s * 1e9)
         #: Stream gaps longer than ``max_gap_s`` seen so far.
         self.gaps = 0
@@ -302,10 +305,10 @@ class OnlineEstimator:
         with np.errstate(invalid='ignore'):
             inside = np.logical_and.reduceat((joined >= self._low) & (joined <= self._high),
                                              self._starts)
-        features = {state: joined[where] for state, where in zip(self.states, self._slices)}
-        self.last_features = features
+        self.last_features = {state: joined[where]
+                              for state, where in zip(self.states, self._slices)}
         # One pass over every state's trees; non-finite features give NaN, unused.
-        predictions = self.predict(features)
+        means, stds = self.predict(joined)
         estimates = {}
         for row, state in enumerate(self.states):
             if vectors[row] is None:
@@ -314,8 +317,8 @@ class OnlineEstimator:
                 self._aggregators[state].clear()
                 estimates[state] = Estimate(math.nan, math.nan, EstimateFlag.SENSOR_MISSING)
             else:
-                mean, std = predictions[state]
-                value, spread = self._aggregators[state].push(float(mean), float(std))
+                value, spread = self._aggregators[state].push(float(means[row]),
+                                                              float(stds[row]))
                 flag = EstimateFlag.NONE if inside[row] else EstimateFlag.OUT_OF_RANGE
                 estimates[state] = Estimate(value, spread, flag)
         return EstimateSet(frame.stamp_ns, estimates)

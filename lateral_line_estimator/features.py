@@ -38,7 +38,8 @@ IMU_ASSUMPTION = (
     'protocol; where it does not, use a pressure-only model (sample or window features)')
 #: Frequencies tried for the wake's dominant frequency, Hz: tail beats are 0.5 to 1 Hz,
 #: the grid reaches beyond so that the fit is not pinned to its edges.
-FREQUENCY_GRID_HZ = tuple(np.round(np.arange(0.25, 3.0 + 1e-9, 0.02), 6))
+FREQUENCY_GRID_HZ = tuple(np.round(np.arange(0.25, 3.0 + 1e-9, 0.05), 6))
+_FREQUENCY_STEP_HZ = FREQUENCY_GRID_HZ[1] - FREQUENCY_GRID_HZ[0]
 
 
 def _flank_pairs(sensors):
@@ -161,77 +162,112 @@ def _peak_offset(below, peak, above):
 
 
 @functools.lru_cache(maxsize=8)
-def _sinusoid_bases(count, rate_hz):
+def _sinusoid_projection(count, rate_hz):
     """
-    Return centred (cos, sin) bases (F, N, 2) and their pseudo-inverses (F, 2, N).
+    Return the orthonormal sinusoid bases (2F, N) and their triangular factors' inverses.
 
-    One pair per frequency of :data:`FREQUENCY_GRID_HZ`. Centring the bases fits the
-    window's mean along with the sinusoid, which a windowed FFT cannot do properly when
-    the window holds only one or two periods.
+    Per frequency of :data:`FREQUENCY_GRID_HZ`, the centred (cos, sin) pair over
+    ``count`` samples at ``rate_hz`` Hz is factored as Q R (QR decomposition). Centring
+    fits the window's mean along with the sinusoid, which a windowed FFT cannot do
+    properly when the window holds only one or two periods. For a window ``x``,
+    ``d = Q' x`` gives the variance the pair explains as ``|d|^2`` and the least-squares
+    (cos, sin) coefficients as ``R^-1 d``; the mean-free bases make ``Q' x`` ignore the
+    window's mean. Returns ``Q'`` stacked (2F, N) and ``R^-1`` (F, 2, 2).
     """
     time_s = np.arange(count) / rate_hz
     angle = 2.0 * np.pi * np.asarray(FREQUENCY_GRID_HZ)[:, None] * time_s
     bases = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
     bases -= bases.mean(axis=1, keepdims=True)
-    return bases, np.linalg.pinv(bases)
+    orthonormal, triangular = np.linalg.qr(bases)
+    return (np.ascontiguousarray(orthonormal.transpose(0, 2, 1).reshape(-1, count)),
+            np.linalg.inv(triangular))
 
 
-@functools.lru_cache(maxsize=8)
-def _sinusoid_projection(count, rate_hz):
+def window_fit(hpv_window, rate_hz):
     """
-    Return the stacked pseudo-inverses (2F, N) and the bases' Gram matrices (F, 2, 2).
+    Fit one window of all nine sensors: per sensor its mean and the wake sinusoids.
 
-    With them one fit is a single 2-D matrix product, and the variance a frequency
-    explains is ``c' G c`` per column, without forming the fitted (F, N, m) signals.
+    ``hpv_window`` is (N, 9) smoothed HPV in Pa, oldest first. Returns ``(mean (9,),
+    projections (F, 2, 9), explained (F, 9))``: each sensor's mean (Pa), its signal's
+    projection on the orthonormal (cos, sin) pair of each frequency of
+    :data:`FREQUENCY_GRID_HZ` (Pa), and the variance each frequency explains in it
+    (Pa^2 times N; 0 for a sensor with NaN in the window). Every spec's window features
+    derive from this one fit (columns are independent, so a NaN sensor spoils only the
+    specs that use it), which is what lets several specs share the work.
     """
-    bases, inverses = _sinusoid_bases(count, rate_hz)
-    gram = np.einsum('fni,fnj->fij', bases, bases)
-    return np.ascontiguousarray(inverses.reshape(-1, count)), gram
+    mean = np.add.reduce(hpv_window, axis=0) / len(hpv_window)
+    projection, _ = _sinusoid_projection(len(hpv_window), rate_hz)
+    projections = (projection @ hpv_window).reshape(-1, 2, hpv_window.shape[1])
+    explained = projections[:, 0] * projections[:, 0] + projections[:, 1] * projections[:, 1]
+    missing = ~np.isfinite(mean)
+    if missing.any():
+        # Zeros, not NaN: the specs without the sensor sum these columns with weight 0.
+        explained[:, missing] = 0.0
+    return mean, projections, explained
 
 
-def _wake_sinusoid(centred, rate_hz):
+class _PressureFeatures:
+    """One window spec's pressure features from a :func:`window_fit`, laid out once."""
+
+    def __init__(self, spec, rate_hz):
+        self.window_samples = spec.window_samples(rate_hz)
+        self.columns = np.array(spec.sensor_indices)
+        # 1 for the spec's sensors: the variance explained summed over them is one
+        # matrix-vector product (exact: the other terms are zeros).
+        self.member = np.zeros(len(SENSORS))
+        self.member[self.columns] = 1.0
+        count = len(self.columns)
+        position = {name: j for j, name in enumerate(spec.sensors)}
+        pairs = _flank_pairs(spec.sensors)
+        self.left = np.array([position[left] for left, _ in pairs], dtype=int)
+        self.right = np.array([position[right] for _, right in pairs], dtype=int)
+        # Layout of FeatureSpec.names: means, amplitudes, frequency, differences, lags.
+        self.amplitudes = slice(count, 2 * count)
+        self.frequency = 2 * count
+        self.differences = slice(2 * count + 1, 2 * count + 1 + len(pairs))
+        self.lags = slice(self.differences.stop, self.differences.stop + count - 1)
+        self.size = self.lags.stop
+
+    def __call__(self, fit, rate_hz):
+        all_means, projections, all_explained = fit
+        out = np.empty(self.size)
+        count = len(self.columns)
+        mean = out[:count] = all_means.take(self.columns)
+        out[self.differences] = mean[self.left] - mean[self.right]
+        if not math.isfinite(mean.sum()):
+            out[self.amplitudes] = out[self.frequency] = out[self.lags] = math.nan
+            return out
+        explained = all_explained @ self.member
+        best = int(explained.argmax())
+        offset = (_peak_offset(*explained[best - 1:best + 2].tolist())
+                  if 0 < best < len(explained) - 1 else 0.0)
+        out[self.frequency] = FREQUENCY_GRID_HZ[best] + offset * _FREQUENCY_STEP_HZ
+        inverse = _sinusoid_projection(self.window_samples, rate_hz)[1][best]
+        cosine, sine = inverse @ projections[best].take(self.columns, axis=1)
+        out[self.amplitudes] = np.hypot(cosine, sine)
+        phase = np.arctan2(sine, cosine)
+        # Lag behind the first ranked sensor, wrapped to (-pi, pi].
+        out[self.lags] = np.pi - (np.pi - (phase[1:] - phase[0])) % (2.0 * np.pi)
+        return out
+
+
+@functools.lru_cache(maxsize=64)
+def _pressure_features(spec, rate_hz):
+    return _PressureFeatures(spec, rate_hz)
+
+
+def pressure_window_features(fit, spec, rate_hz):
     """
-    Fit one sinusoid, common frequency, to every column of a mean-free window.
+    Return the pressure part (k,) of a window spec's features from a :func:`window_fit`.
 
-    Returns the frequency in Hz (the grid frequency explaining the most variance,
-    refined by a parabola), and per column the amplitude (Pa) and phase (rad) at the
-    best grid frequency; NaN if the window holds NaN.
+    Per ranked sensor the mean and the oscillation amplitude (Pa), then the wake
+    frequency (Hz; the grid frequency explaining the most variance summed over the
+    spec's sensors, refined by a parabola), the left-right differences of the means
+    (Pa) and the phase lag (rad) of each sensor behind the first at that frequency,
+    wrapped to (-pi, pi] (the order of :attr:`FeatureSpec.names`). Amplitudes,
+    frequency and lags are NaN when one of the sensors is.
     """
-    columns = centred.shape[1]
-    if not np.isfinite(centred).all():
-        return math.nan, np.full(columns, math.nan), np.full(columns, math.nan)
-    inverses, gram = _sinusoid_projection(len(centred), rate_hz)
-    coefficients = (inverses @ centred).reshape(len(gram), 2, columns)
-    cosine, sine = coefficients[:, 0], coefficients[:, 1]
-    explained = (gram[:, 0, 0, None] * cosine * cosine
-                 + 2.0 * gram[:, 0, 1, None] * cosine * sine
-                 + gram[:, 1, 1, None] * sine * sine).sum(axis=1)
-    best = int(np.argmax(explained))
-    step = FREQUENCY_GRID_HZ[1] - FREQUENCY_GRID_HZ[0]
-    offset = _peak_offset(*explained[best - 1:best + 2]) \
-        if 0 < best < len(explained) - 1 else 0.0
-    cosine, sine = coefficients[best]
-    return (FREQUENCY_GRID_HZ[best] + offset * step, np.hypot(cosine, sine),
-            np.arctan2(sine, cosine))
-
-
-def pressure_window_features(hpv_window, sensors, rate_hz):
-    """
-    Return the pressure part of the window features (k,), for ``sensors`` in rank order.
-
-    ``hpv_window`` is (N, m) smoothed HPV in Pa of those sensors, oldest first: per
-    sensor the mean, the amplitude, then the frequency, the left-right differences of
-    the means and the phase lags (the order of :attr:`FeatureSpec.names`).
-    """
-    mean = hpv_window.mean(axis=0)
-    frequency, amplitude, phase = _wake_sinusoid(hpv_window - mean, rate_hz)
-    # Lag of each sensor behind the first ranked one, wrapped to (-pi, pi].
-    lag = np.angle(np.exp(1j * (phase[1:] - phase[0])))
-    columns = {name: j for j, name in enumerate(sensors)}
-    differences = [mean[columns[left]] - mean[columns[right]]
-                   for left, right in _flank_pairs(sensors)]
-    return np.concatenate([np.asarray(part, dtype=float)
-                           for part in (mean, amplitude, [frequency], differences, lag)])
+    return _pressure_features(spec, rate_hz)(fit, rate_hz)
 
 
 def imu_window_features(imu_window):
@@ -242,22 +278,21 @@ def imu_window_features(imu_window):
     """
     if imu_window is None:
         return np.full(3, math.nan)
-    ax, ay, az = imu_window[:, :3].mean(axis=0)
-    return np.array([math.atan2(ay, az), math.atan2(-ax, math.hypot(ay, az)),
-                     imu_window[:, 5].mean()])
+    ax, ay, az, _, _, yaw_rate = (np.add.reduce(imu_window, axis=0) / len(imu_window)).tolist()
+    return np.array([math.atan2(ay, az), math.atan2(-ax, math.hypot(ay, az)), yaw_rate])
 
 
 def window_features(hpv_window, imu_window, spec, rate_hz):
     """
     Return the features (k,) of one full window.
 
-    ``hpv_window`` is (N, m) smoothed HPV in Pa of the spec's sensors, oldest first;
+    ``hpv_window`` is (N, 9) smoothed HPV in Pa of all nine sensors, oldest first;
     ``imu_window`` (N, 6) accelerometer m/s^2 and gyro rad/s, or None (then the IMU
     features are NaN). ``sample`` specs take N = 1.
     """
     if spec.feature_set == 'sample':
-        return hpv_window[-1].copy()
-    pressure = pressure_window_features(hpv_window, spec.sensors, rate_hz)
+        return hpv_window[-1, list(spec.sensor_indices)]
+    pressure = pressure_window_features(window_fit(hpv_window, rate_hz), spec, rate_hz)
     if not spec.uses_imu:
         return pressure
     return np.concatenate((pressure, imu_window_features(imu_window)))
@@ -267,10 +302,11 @@ class StreamFeatures:
     """
     The feature vectors of several specs from one stream, one sample at a time.
 
-    All specs read one ring buffer of the nine smoothed HPVs and the IMU. Specs with the
-    same sensors and window length share their pressure features, computed once per
-    sample (``window`` and ``window+imu`` of a bundle differ only by the IMU part), and
-    the results equal :func:`window_features` on the same window bit for bit.
+    All specs read one ring buffer of the nine smoothed HPVs and the IMU. Per sample,
+    one :func:`window_fit` per window length serves every spec of that length, specs
+    with the same sensors share their pressure features (``window`` and ``window+imu``
+    differ only by the IMU part), and the results equal :func:`window_features` on the
+    same window bit for bit.
     """
 
     def __init__(self, specs, rate_hz):
@@ -285,10 +321,9 @@ class StreamFeatures:
         self._hpv = np.zeros((2 * self._capacity, len(SENSORS)))
         self._imu = np.zeros((2 * self._capacity, 6))
         self._imu_present = np.zeros(2 * self._capacity, dtype=bool)
-        every_sensor = tuple(range(len(SENSORS)))
-        # None: the spec takes all nine sensors in order, so the window is a view.
-        self._columns = [None if spec.sensor_indices == every_sensor
-                         else np.array(spec.sensor_indices) for spec in self.specs]
+        self._columns = [list(spec.sensor_indices) for spec in self.specs]
+        # Specs of one window length and sensors share their pressure features.
+        self._pressure_keys = [(spec.sensors, size) for spec, size in zip(self.specs, self._sizes)]
         self._count = 0
 
     @property
@@ -316,28 +351,28 @@ class StreamFeatures:
                 self._imu[row] = imu
         self._count += 1
         end = slot + self._capacity + 1
-        pressure = {}
+        fits, pressure, imu_parts = {}, {}, {}
         vectors = []
-        for spec, size, columns in zip(self.specs, self._sizes, self._columns):
+        for spec, size, columns, key in zip(self.specs, self._sizes, self._columns,
+                                            self._pressure_keys):
             if self._count < size:
                 vectors.append(None)
                 continue
-            window = self._hpv[end - size:end]
-            if columns is not None:
-                # C order, as the batch windows are: reductions sum in memory order.
-                window = np.ascontiguousarray(window[:, columns])
             if spec.feature_set == 'sample':
-                vectors.append(window[-1].copy())
+                vectors.append(self._hpv[end - 1, columns])
                 continue
-            key = (spec.sensors, size)
+            if size not in fits:
+                fits[size] = window_fit(self._hpv[end - size:end], self.rate_hz)
             if key not in pressure:
-                pressure[key] = pressure_window_features(window, spec.sensors, self.rate_hz)
+                pressure[key] = pressure_window_features(fits[size], spec, self.rate_hz)
             if not spec.uses_imu:
                 vectors.append(pressure[key])
                 continue
-            present = self._imu_present[end - size:end].all()
-            imu_part = imu_window_features(self._imu[end - size:end] if present else None)
-            vectors.append(np.concatenate((pressure[key], imu_part)))
+            if size not in imu_parts:
+                present = self._imu_present[end - size:end].all()
+                imu_parts[size] = imu_window_features(self._imu[end - size:end] if present
+                                                      else None)
+            vectors.append(np.concatenate((pressure[key], imu_parts[size])))
         return vectors
 
 
@@ -348,14 +383,13 @@ def features_from_recording(hpv, imu, spec, rate_hz):
     ``hpv`` is (T, 9) smoothed HPV in Pa of consecutive samples at ``rate_hz`` Hz;
     ``imu`` (T, 6) or None. Equal to :class:`StreamFeatures` pushed row by row.
     """
-    hpv = np.asarray(hpv, dtype=float)
-    if hpv.ndim != 2 or hpv.shape[1] != len(SENSORS):
-        raise ValueError(f'hpv must be (T, {len(SENSORS)}) in Pa, got {hpv.shape}')
     # C order, as the stream's windows are: reductions sum in memory order, and equal
     # sums in another order are not bit-identical.
-    selected = np.ascontiguousarray(hpv[:, list(spec.sensor_indices)])
+    hpv = np.ascontiguousarray(hpv, dtype=float)
+    if hpv.ndim != 2 or hpv.shape[1] != len(SENSORS):
+        raise ValueError(f'hpv must be (T, {len(SENSORS)}) in Pa, got {hpv.shape}')
     if spec.feature_set == 'sample':
-        return selected
+        return hpv[:, list(spec.sensor_indices)]
     if imu is not None:
         imu = np.asarray(imu, dtype=float)
         if imu.shape != (len(hpv), 6):
@@ -364,6 +398,5 @@ def features_from_recording(hpv, imu, spec, rate_hz):
     features = np.full((len(hpv), spec.n_features), np.nan)
     for end in range(size, len(hpv) + 1):
         imu_window = None if imu is None or not spec.uses_imu else imu[end - size:end]
-        features[end - 1] = window_features(selected[end - size:end], imu_window, spec,
-                                            rate_hz)
+        features[end - 1] = window_features(hpv[end - size:end], imu_window, spec, rate_hz)
     return features

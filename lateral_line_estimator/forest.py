@@ -61,6 +61,10 @@ _CHUNK_ENTRIES = 1 << 18
 #: leaf and drops them once they are half of the pairs still moving, so deep trees do
 #: not drag shallow ones through their extra levels.
 _CHECK_EVERY = 3
+#: Forests no deeper than this run every level without those checks: their trees end
+#: at similar depths, so the counting costs more than it saves (shipped depth-10
+#: bundle: 93 against 126 us per update; docs/forest.md).
+_UNCHECKED_DEPTH = 16
 
 
 #: Layout of the evaluator's node record, in int32 words.
@@ -406,6 +410,7 @@ class _LevelEvaluator:
         self.tree_counts = np.array([f.n_trees for f in forests])
         self.tree_forest = np.repeat(np.arange(self.n_forests), self.tree_counts)
         self.depth = max(f.max_depth for f in forests)
+        self.check_every = _CHECK_EVERY if self.depth > _UNCHECKED_DEPTH else self.depth + 1
         node_starts = np.cumsum([0] + [f.n_nodes for f in forests])[:-1]
         left = np.concatenate([f.left + s for f, s in zip(forests, node_starts)])
         right = np.concatenate([f.right + s for f, s in zip(forests, node_starts)])
@@ -474,7 +479,7 @@ class _LevelEvaluator:
                 column = column + row_base
             threshold = words[_THRESHOLD::_RECORD_WORDS].view(np.float32)
             step = words[_FIRST_CHILD::_RECORD_WORDS] + (inputs.take(column) > threshold)
-            if level % _CHECK_EVERY == 0 and level < self.depth:
+            if level % self.check_every == 0 and level < self.depth:
                 settled = step == node
                 n_settled = np.count_nonzero(settled)
                 # Compacting costs a few operations; it pays once it halves the work.
@@ -552,16 +557,30 @@ class ForestSet:
         the state's SI unit; NaN for a forest given a non-finite input.
         """
         self._check_names(features)
-        inputs = np.empty((1, self._evaluator.n_inputs), dtype=np.float32)
-        with np.errstate(over='ignore'):
-            for name, columns in self._slices.items():
-                vector = np.asarray(features[name])
-                if vector.shape != (columns.stop - columns.start,):
-                    raise ValueError(f'{name}: expected {columns.stop - columns.start} '
-                                     f'features, got shape {vector.shape}')
-                inputs[0, columns] = vector
-        mean, std = self._evaluator.group_mean_std(self._evaluator.tree_values(inputs))
-        return {name: (float(mean[0, g]), float(std[0, g])) for g, name in enumerate(self.names)}
+        inputs = np.empty(self._evaluator.n_inputs)
+        for name, columns in self._slices.items():
+            vector = np.asarray(features[name])
+            if vector.shape != (columns.stop - columns.start,):
+                raise ValueError(f'{name}: expected {columns.stop - columns.start} '
+                                 f'features, got shape {vector.shape}')
+            inputs[columns] = vector
+        mean, std = self.predict_vector(inputs)
+        return {name: (float(mean[g]), float(std[g])) for g, name in enumerate(self.names)}
+
+    def predict_vector(self, inputs):
+        """
+        Predict one sample from all forests' features laid end to end.
+
+        ``inputs`` is (n_inputs,): each forest's input vector in :attr:`names` order (what
+        the estimator assembles anyway). Return (mean (n_forests,), std (n_forests,)) in
+        the states' SI units; NaN for a forest given a non-finite input.
+        """
+        if np.shape(inputs) != (self._evaluator.n_inputs,):
+            raise ValueError(f'expected ({self._evaluator.n_inputs},) inputs, got shape '
+                             f'{np.shape(inputs)}')
+        mean, std = self._evaluator.group_mean_std(
+            self._evaluator.tree_values(np.asarray(inputs)[np.newaxis]))
+        return mean[0], std[0]
 
     def predict(self, features: Mapping[str, np.ndarray]):
         """

@@ -115,6 +115,18 @@ def test_window_features_measure_the_wake_and_the_attitude():
     assert faster[spec.names.index('freq')] == pytest.approx(1.0, abs=0.05)
 
 
+def test_a_missing_sensor_spoils_only_the_specs_that_use_it():
+    hpv, imu = wake_like(count=120)
+    spoiled = hpv.copy()
+    spoiled[100, SENSORS.index('PR4')] = np.nan
+    spec = FeatureSpec('window', ('P0', 'PL2'), window_s=1.0)
+    np.testing.assert_array_equal(features_from_recording(spoiled, imu, spec, RATE_HZ),
+                                  features_from_recording(hpv, imu, spec, RATE_HZ))
+    with_pr4 = FeatureSpec('window', ('P0', 'PR4'), window_s=1.0)
+    row = features_from_recording(spoiled, imu, with_pr4, RATE_HZ)[-1]
+    assert np.isnan(row[with_pr4.names.index('freq')]) and np.isfinite(row[0])
+
+
 def test_window_features_without_imu_are_nan_only_for_the_imu():
     hpv, _ = wake_like(count=120)
     spec = FeatureSpec('window+imu', ('P0', 'PL2'), window_s=1.0)

@@ -80,20 +80,18 @@ def _warmup_frames(bundle):
 class SklearnPredictor:
     """The estimator's predictor through scikit-learn: ``predict`` per state, mean only."""
 
-    def __init__(self, bundle):
-        self.forests = {state: model.forest.to_sklearn() for state, model in
-                        bundle.models.items()}
+    def __init__(self, bundle, feature_slices):
+        self.slices = dict(feature_slices)
+        self.forests = {state: bundle.models[state].forest.to_sklearn() for state in self.slices}
 
-    def __call__(self, features):
-        """Return {state: (mean, NaN)} for finite features, NaN otherwise."""
-        predictions = {}
-        for state, vector in features.items():
-            if np.isfinite(vector).all():
-                predictions[state] = (float(self.forests[state].predict(vector[None])[0]),
-                                      math.nan)
-            else:
-                predictions[state] = (math.nan, math.nan)
-        return predictions
+    def __call__(self, inputs):
+        """Return (means, stds) per state: the forest's mean for finite features, else NaN."""
+        means = []
+        for state, columns in self.slices.items():
+            vector = inputs[columns]
+            means.append(float(self.forests[state].predict(vector[None])[0])
+                         if np.isfinite(vector).all() else math.nan)
+        return np.array(means), np.full(len(means), math.nan)
 
 
 class _Recorder:
@@ -102,10 +100,10 @@ class _Recorder:
     def __init__(self, predict):
         self.predict, self.means = predict, []
 
-    def __call__(self, features):
-        predictions = self.predict(features)
-        self.means.append([predictions[state][0] for state in sorted(predictions)])
-        return predictions
+    def __call__(self, inputs):
+        means, stds = self.predict(inputs)
+        self.means.append(np.array(means))
+        return means, stds
 
 
 def _time_updates(estimator, warmup, timed):
@@ -133,7 +131,8 @@ def bench(models_dir, updates=200, seed=0):
     package.predict = package_recorder = _Recorder(package.predict)
     update_ms = _time_updates(package, warmup, timed)
     rss_mb = psutil.Process().memory_info().rss / 2 ** 20
-    reference = OnlineEstimator(bundle, predictor=_Recorder(SklearnPredictor(bundle)))
+    reference = OnlineEstimator(bundle)
+    reference.predict = _Recorder(SklearnPredictor(bundle, reference.feature_slices))
     sklearn_update_ms = _time_updates(reference, warmup, timed)
     ours, theirs = np.array(package_recorder.means), np.array(reference.predict.means)
     both = np.isfinite(ours) & np.isfinite(theirs)
