@@ -29,6 +29,7 @@ estimates are wrong but cost the same work per frame, which is what is measured 
 """
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -143,6 +144,9 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
     stack = FollowerStack(namespace, work_dir, domain_id, models_dir)
     monitor = EstimateMonitor([namespace],
                               on_pose=lambda _, receive, stamp: poses.append((receive, stamp)))
+    # The receiving end is part of the measurement: keep its full collections short,
+    # as the nodes do (nodes/run.py).
+    gc.freeze()
     send_log = Path(work_dir) / 'sends.txt'
     rss_times, rss_rows = [], []
     try:
