@@ -24,8 +24,11 @@ every second, and the soak (``--minutes N`` at ``--soak-rate-hz``) fits a line t
 RSS after its first minute to give the growth per hour.
 
 Goals on this machine: no dropped frames at 100 Hz, p99 latency under 10 ms at 100 Hz,
-RSS growth under 5 MB per hour. The bundle is trained at 50 Hz: at other rates the
-estimates are wrong but cost the same work per frame, which is what is measured here.
+RSS growth under 5 MB per hour. Before the runs it measures the host's own timer
+jitter: how late a bare Python loop wakes from sleeps to 100 Hz deadlines, the floor
+under any latency figure of processes on this machine. The bundle is trained at 50 Hz:
+at other rates the estimates are wrong but cost the same work per frame, which is what
+is measured here.
 """
 
 import argparse
@@ -197,6 +200,25 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
     }
 
 
+def timer_jitter(seconds=10.0, period_s=0.01):
+    """
+    Return how late (ms: median, p99, max) a bare loop wakes from sleeps to deadlines.
+
+    Nothing else runs in it: its lateness is the scheduler's, what every process of the
+    stack sees as well.
+    """
+    late, start = [], time.monotonic()
+    for index in range(1, int(seconds / period_s) + 1):
+        deadline = start + index * period_s
+        delay = deadline - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        late.append(time.monotonic() - deadline)
+    late_ms = 1e3 * np.array(late)
+    return {'median_ms': float(np.median(late_ms)),
+            'p99_ms': float(np.percentile(late_ms, 99)), 'max_ms': float(late_ms.max())}
+
+
 def print_table(results):
     """Print one row per rate: frames, latency, CPU and RSS per node."""
     print(f"{'rate Hz':>8}{'sent':>8}{'dropped':>9}{'lat med ms':>12}{'lat p99 ms':>12}"
@@ -269,6 +291,10 @@ def main(argv=None):
                        if key.startswith('ROS_')})
     print(f'bundle {bundle.path}: {" ".join(bundle.models)}; {psutil.cpu_count()} CPUs; '
           f'load average {os.getloadavg()[0]:.2f}', flush=True)
+    jitter = timer_jitter()
+    print('host timer jitter (a bare 100 Hz sleep loop, 10 s): late median '
+          f"{jitter['median_ms']:.2f} ms, p99 {jitter['p99_ms']:.2f} ms, max "
+          f"{jitter['max_ms']:.2f} ms", flush=True)
     results, soak = [], None
     with tempfile.TemporaryDirectory(prefix='lateral_line_bench_') as work_dir:
         for rate_hz in args.rates:
@@ -287,7 +313,8 @@ def main(argv=None):
     for line in goal_lines(results, soak):
         print(line)
     if args.json is not None:
-        args.json.write_text(json.dumps({'rates': results, 'soak': soak}, indent=1) + '\n')
+        args.json.write_text(json.dumps({'host_timer_jitter': jitter, 'rates': results,
+                                         'soak': soak}, indent=1) + '\n')
     return 0
 
 
