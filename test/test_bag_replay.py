@@ -175,8 +175,9 @@ def test_replay_into_the_estimator_node_equals_evaluate(graph, tmp_path_factory)
     counts = estimator.sync.counts
     poses = listener.received['relative_pose']
     assert wait_for(lambda: len(poses) == counts.complete + counts.partial, 5)
-    time.sleep(0.5)  # nothing more may arrive
-    states = listener.received['relative_states']
+    time.sleep(0.3)  # nothing more may arrive (before max_gap_s, 0.5 s, has passed)
+    states = list(listener.received['relative_states'])
+    poses = list(poses)
     assert len(states) == len(poses) == counts.complete + counts.partial
 
     options, sync = estimator_options(parameters)
@@ -198,6 +199,11 @@ def test_replay_into_the_estimator_node_equals_evaluate(graph, tmp_path_factory)
     print(f'{len(poses)} estimates compared, {damaged_frames} frames with dropped '
           f'messages, {counts.late_messages} late messages, {mismatched} mismatches')
     assert damaged_frames <= 0.02 * SWEEP_FRAMES
+    # Once the bag is over the estimator says the stream stopped: every state NaN.
+    assert wait_for(lambda: len(listener.received['relative_states']) > len(states), 5)
+    for message in listener.received['relative_states'][len(states):]:
+        values, stds = decode_relative_states(message)
+        assert all(math.isnan(value) for value in values.values())
     # A held pressure reaches the smoothing, feature and aggregation windows; a held IMU
     # reading also the attitude low-pass, whose memory of it is below 1 % after 5 time
     # constants (it decays, never exactly: so the bound, not equality, after a drop).
