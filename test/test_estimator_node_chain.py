@@ -61,12 +61,17 @@ def test_estimates_follow_a_yaw_step_through_driver_and_estimator(graph, board, 
     graph.driver(port=str(link), reconnect_period_s=0.1)
     step_time = started + LEAD_IN_S + HOLD_S
     end_time = step_time + HOLD_S
-    assert wait_for(lambda: time.time() > end_time + 0.5, timeout_s=3 * HOLD_S + LEAD_IN_S)
+    # Past the end by more than max_gap_s (0.5 s): the lost stream is reported too.
+    assert wait_for(lambda: time.time() > end_time + 1.5, timeout_s=3 * HOLD_S + LEAD_IN_S)
     arrivals = np.array([t for t, _ in collector.states])
     yaw = np.array([decode_relative_states(m)[0]['alpha'] for _, m in collector.states])
     stamps = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec
                        for p in collector.poses])
     assert len(stamps) == len(yaw)
+    # After the board's last frame the estimator reports the lost stream: all NaN.
+    ended = stamps > end_time
+    assert ended.any() and np.isnan(yaw[ended]).all()
+    arrivals, yaw, stamps = arrivals[~ended], yaw[~ended], stamps[~ended]
     # The tare began in the still water of the lead-in.
     assert stamps[0] - started < LEAD_IN_S - 1.0
     # The configured rate, once estimates flow.
