@@ -8,7 +8,7 @@ built or run exits with code 1 after one message.
 Once the node is built, everything alive (modules, the model bundle, the node) is moved
 out of the garbage collector's generations (``gc.freeze``): the collector then no
 longer walks those tens of thousands of objects on every full collection, a pause of
-about 10 ms on the test host that showed in the latency tail (benchmarks/README.md).
+about 10 ms on the test host, in the path of every frame.
 """
 
 import gc
