@@ -4,9 +4,10 @@
 Each state's model is trained on ``DATA/<state>.csv`` (or with ``--protocol joint`` on
 ``DATA/joint.csv``, where all states vary at once) on the state's M_r sensors, taken
 from the analysis (``--analysis REPORT/analysis.json``) or given (``--sensors``), and
-the bundle (manifest.json + <state>.npz) is written to ``--out``. With ``--features all``
-(or ``STATE=all``) each state is trained on every feature set and the one with the
-highest grouped-CV R^2 is shipped; the manifest records all candidates' figures.
+the bundle (manifest.json + <state>.npz) is written to ``--out``. With several
+candidates (``--features all`` or a list, several ``--window-s``) each state is trained
+on every one and the simplest within ``training.CHOICE_TOLERANCE_R2`` of the best
+grouped-CV R^2 is shipped; the manifest records all candidates' figures.
 """
 
 from pathlib import Path
@@ -31,14 +32,14 @@ def _state_option(text, option):
 ALL_FEATURE_SETS = 'all'
 
 
-def _candidates(text, option='--features'):
+def _candidates(text):
     """Return the feature sets a SET value names: one, a comma list, or ``all``."""
     if text == ALL_FEATURE_SETS:
         return FEATURE_SETS
     sets = tuple(dict.fromkeys(part.strip() for part in text.split(',')))
     unknown = [name for name in sets if name not in FEATURE_SETS]
     if unknown:
-        raise ValueError(f'{option}: unknown feature set(s) {unknown}; known: '
+        raise ValueError(f'--features: unknown feature set(s) {unknown}; known: '
                          f'{list(FEATURE_SETS)} or {ALL_FEATURE_SETS}')
     return sets
 
@@ -116,8 +117,8 @@ def register(subparsers):
                         dest='features', metavar='SETS|STATE=SETS',
                         help=f'feature set {FEATURE_SETS} of every state, or of one state; '
                              f'several (comma-separated, or "{ALL_FEATURE_SETS}") train each '
-                             'and keep the best by grouped-CV R^2; repeatable, later ones '
-                             'win (default: sample, as in the study)')
+                             'and keep the simplest within 0.001 of the best grouped-CV R^2; '
+                             'repeatable, later ones win (default: sample, as in the study)')
     parser.add_argument('--window-s', action='append', default=[],
                         metavar='SECONDS[,...]|STATE=SECONDS[,...]',
                         help='window of the window feature sets, s, of every state or of '
