@@ -13,6 +13,11 @@ serialises into the model bundle's manifest. The feature sets:
   sample cannot tell a tail-beat frequency or amplitude; a window can.
 - ``window+imu``: ``window`` plus roll and pitch from the accelerometer's gravity
   direction (rad) and the yaw rate (rad/s), window means.
+- ``pooled``: the same window, summarised by body region instead of per sensor: the
+  nose's mean and RMS HPV, the mean and RMS over the ranked flank sensors (Pa), and the
+  wake frequency (Hz). Averaging over a
+  flank divides the sensors' independent drift and turbulence down, which is what a
+  weak, body-wide signal (the flow speed at the follower's height, hence d) needs.
 
 :class:`StreamFeatures` (one sample at a time, several specs sharing their work) and
 :func:`features_from_recording` (a whole recording) compute the same windows the same
@@ -27,8 +32,10 @@ import math
 from lateral_line_estimator.layout import SENSORS
 import numpy as np
 
-#: Feature sets a spec may name.
-FEATURE_SETS = ('sample', 'window', 'window+imu')
+#: Feature sets a spec may name, in the order ``train`` prefers them when their
+#: grouped-CV R^2 ties: the study's, then per sensor, with the IMU, and pooled last (it
+#: trades per-sensor detail for noise, so it must win outright).
+FEATURE_SETS = ('sample', 'window', 'window+imu', 'pooled')
 #: Window length in s of window feature sets when a spec gives none.
 DEFAULT_WINDOW_S = 2.0
 #: What ``window+imu`` features assume: the IMU measures the follower alone.
@@ -46,6 +53,23 @@ def _flank_pairs(sensors):
     """Return (left, right) sensor names of each flank station with both in ``sensors``."""
     return [(f'PL{k}', f'PR{k}') for k in range(1, 5)
             if f'PL{k}' in sensors and f'PR{k}' in sensors]
+
+
+@dataclass(frozen=True)
+class _Regions:
+    """Column indices (into the nine sensors, in their order) of a spec's nose and flanks."""
+
+    nose: tuple
+    flanks: tuple
+
+
+def _pooled_regions(sensors):
+    """Return the :class:`_Regions` of ``sensors``."""
+    chosen = set(sensors)
+    return _Regions(nose=tuple(i for i, name in enumerate(SENSORS) if name in chosen
+                               and name == 'P0'),
+                    flanks=tuple(i for i, name in enumerate(SENSORS) if name in chosen
+                                 and name != 'P0'))
 
 
 @dataclass(frozen=True)
@@ -115,6 +139,14 @@ class FeatureSpec:
         """Return the feature names in column order (units in the module docstring)."""
         if self.feature_set == 'sample':
             return tuple(self.sensors)
+        if self.feature_set == 'pooled':
+            regions = _pooled_regions(self.sensors)
+            names = []
+            if regions.nose:
+                names += ['P0_mean', 'P0_rms']
+            if regions.flanks:
+                names += ['flank_mean', 'flank_rms']
+            return tuple(names + ['freq'])
         names = [f'{name}_mean' for name in self.sensors]
         names += [f'{name}_amp' for name in self.sensors]
         names.append('freq')
@@ -188,10 +220,11 @@ def window_fit(hpv_window, rate_hz):
     Fit one window of all nine sensors: per sensor its mean and the wake sinusoids.
 
     ``hpv_window`` is (N, 9) smoothed HPV in Pa, oldest first. Returns ``(mean (9,),
-    projections (F, 2, 9), explained (F, 9))``: each sensor's mean (Pa), its signal's
-    projection on the orthonormal (cos, sin) pair of each frequency of
-    :data:`FREQUENCY_GRID_HZ` (Pa), and the variance each frequency explains in it
-    (Pa^2 times N; 0 for a sensor with NaN in the window). Every spec's window features
+    projections (F, 2, 9), explained (F, 9), variance (9,))``: each sensor's mean (Pa),
+    its signal's projection on the orthonormal (cos, sin) pair of each frequency of
+    :data:`FREQUENCY_GRID_HZ` (Pa), the variance each frequency explains in it (Pa^2
+    times N; 0 for a sensor with NaN in the window) and its variance about the mean
+    (Pa^2). Every spec's window features
     derive from this one fit (columns are independent, so a NaN sensor spoils only the
     specs that use it), which is what lets several specs share the work.
     """
@@ -199,11 +232,21 @@ def window_fit(hpv_window, rate_hz):
     projection, _ = _sinusoid_projection(len(hpv_window), rate_hz)
     projections = (projection @ hpv_window).reshape(-1, 2, hpv_window.shape[1])
     explained = projections[:, 0] * projections[:, 0] + projections[:, 1] * projections[:, 1]
+    variance = np.maximum(np.add.reduce(hpv_window * hpv_window, axis=0) / len(hpv_window)
+                          - mean * mean, 0.0)
     missing = ~np.isfinite(mean)
     if missing.any():
         # Zeros, not NaN: the specs without the sensor sum these columns with weight 0.
         explained[:, missing] = 0.0
-    return mean, projections, explained
+    return mean, projections, explained, variance
+
+
+def _dominant_frequency(explained):
+    """Return the grid frequency (Hz) explaining the most (parabola-refined) and its index."""
+    best = int(explained.argmax())
+    offset = (_peak_offset(*explained[best - 1:best + 2].tolist())
+              if 0 < best < len(explained) - 1 else 0.0)
+    return FREQUENCY_GRID_HZ[best] + offset * _FREQUENCY_STEP_HZ, best
 
 
 class _PressureFeatures:
@@ -229,7 +272,7 @@ class _PressureFeatures:
         self.size = self.lags.stop
 
     def __call__(self, fit, rate_hz):
-        all_means, projections, all_explained = fit
+        all_means, projections, all_explained, _ = fit
         out = np.empty(self.size)
         count = len(self.columns)
         mean = out[:count] = all_means.take(self.columns)
@@ -237,11 +280,7 @@ class _PressureFeatures:
         if not math.isfinite(mean.sum()):
             out[self.amplitudes] = out[self.frequency] = out[self.lags] = math.nan
             return out
-        explained = all_explained @ self.member
-        best = int(explained.argmax())
-        offset = (_peak_offset(*explained[best - 1:best + 2].tolist())
-                  if 0 < best < len(explained) - 1 else 0.0)
-        out[self.frequency] = FREQUENCY_GRID_HZ[best] + offset * _FREQUENCY_STEP_HZ
+        out[self.frequency], best = _dominant_frequency(all_explained @ self.member)
         inverse = _sinusoid_projection(self.window_samples, rate_hz)[1][best]
         cosine, sine = inverse @ projections[best].take(self.columns, axis=1)
         out[self.amplitudes] = np.hypot(cosine, sine)
@@ -251,8 +290,34 @@ class _PressureFeatures:
         return out
 
 
+class _PooledFeatures:
+    """One ``pooled`` spec's features from a :func:`window_fit`: region means and RMS."""
+
+    def __init__(self, spec):
+        self.regions = _pooled_regions(spec.sensors)
+        self.columns = np.array(spec.sensor_indices)
+        self.member = np.zeros(len(SENSORS))
+        self.member[self.columns] = 1.0
+        self.size = spec.n_features
+
+    def __call__(self, fit, rate_hz):
+        mean, _, explained, variance = fit
+        if not math.isfinite(mean.take(self.columns).sum()):
+            return np.full(self.size, math.nan)
+        regions = self.regions
+        out = []
+        for columns in (regions.nose, regions.flanks):
+            if columns:
+                # RMS over a region: the square root of its sensors' mean variance.
+                out += [mean.take(columns).mean(), math.sqrt(variance.take(columns).mean())]
+        out.append(_dominant_frequency(explained @ self.member)[0])
+        return np.array(out)
+
+
 @functools.lru_cache(maxsize=64)
 def _pressure_features(spec, rate_hz):
+    if spec.feature_set == 'pooled':
+        return _PooledFeatures(spec)
     return _PressureFeatures(spec, rate_hz)
 
 
@@ -260,12 +325,14 @@ def pressure_window_features(fit, spec, rate_hz):
     """
     Return the pressure part (k,) of a window spec's features from a :func:`window_fit`.
 
-    Per ranked sensor the mean and the oscillation amplitude (Pa), then the wake
-    frequency (Hz; the grid frequency explaining the most variance summed over the
-    spec's sensors, refined by a parabola), the left-right differences of the means
-    (Pa) and the phase lag (rad) of each sensor behind the first at that frequency,
-    wrapped to (-pi, pi] (the order of :attr:`FeatureSpec.names`). Amplitudes,
-    frequency and lags are NaN when one of the sensors is.
+    ``pooled`` specs: the region features of the module docstring (all NaN when one of
+    the spec's sensors is). Other window specs: per ranked sensor the mean and the
+    oscillation amplitude (Pa), then the wake frequency (Hz; the grid frequency
+    explaining the most variance summed over the spec's sensors, refined by a parabola),
+    the left-right differences of the means (Pa) and the phase lag (rad) of each sensor
+    behind the first at that frequency, wrapped to (-pi, pi] (the order of
+    :attr:`FeatureSpec.names`). Amplitudes, frequency and lags are NaN when one of the
+    sensors is.
     """
     return _pressure_features(spec, rate_hz)(fit, rate_hz)
 
@@ -322,8 +389,10 @@ class StreamFeatures:
         self._imu = np.zeros((2 * self._capacity, 6))
         self._imu_present = np.zeros(2 * self._capacity, dtype=bool)
         self._columns = [list(spec.sensor_indices) for spec in self.specs]
-        # Specs of one window length and sensors share their pressure features.
-        self._pressure_keys = [(spec.sensors, size) for spec, size in zip(self.specs, self._sizes)]
+        # Specs of one window length and sensors share their pressure features
+        # (``window`` with ``window+imu``; ``pooled`` has its own).
+        self._pressure_keys = [(spec.sensors, size, spec.feature_set == 'pooled')
+                               for spec, size in zip(self.specs, self._sizes)]
         self._count = 0
 
     @property

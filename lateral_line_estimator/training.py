@@ -212,9 +212,9 @@ def train_state_model(dataset, state, spec, settings=ForestSettings(), random_st
 #: dependency on the IMU.
 CHOICE_TOLERANCE_R2 = 0.001
 #: How :func:`best_state_model` chooses among candidates (recorded in the manifest).
-FEATURE_SET_RULE = (f'the first candidate (simplest: sample, window, window+imu; shorter '
-                    f'windows first) within {CHOICE_TOLERANCE_R2} of the highest grouped-CV '
-                    'R^2 (whole recordings held out)')
+FEATURE_SET_RULE = (f'the first candidate (in the order sample, window, window+imu, pooled; '
+                    f'shorter windows first) within {CHOICE_TOLERANCE_R2} of the highest '
+                    'grouped-CV R^2 (whole recordings held out)')
 
 
 def best_state_model(dataset, state, candidates, settings=ForestSettings(), random_state=0,

@@ -97,7 +97,7 @@ def test_train_command_keeps_the_best_feature_set_by_grouped_cv(study_dir, tmp_p
     entry = json.loads((out / 'manifest.json').read_text())['states']['d']
     choice = entry['selection']['feature_set_choice']
     candidates = choice['candidates']
-    assert list(candidates) == ['sample', 'window 1 s', 'window+imu 1 s']
+    assert list(candidates) == ['sample', 'window 1 s', 'window+imu 1 s', 'pooled 1 s']
     best_r2 = max(candidate['grouped_cv_r2'] for candidate in candidates.values())
     chosen = next(name for name, candidate in candidates.items()
                   if candidate['grouped_cv_r2'] >= best_r2 - CHOICE_TOLERANCE_R2)
@@ -107,7 +107,7 @@ def test_train_command_keeps_the_best_feature_set_by_grouped_cv(study_dir, tmp_p
     assert entry['hyperparameters']['max_depth'] == 5 and entry['forest']['max_depth'] <= 5
     assert entry['hyperparameters']['algorithm'] == 'random_forest'
     assert entry['hyperparameters']['bootstrap'] is True
-    assert capsys.readouterr().out.count('grouped-CV R^2') == 3
+    assert capsys.readouterr().out.count('grouped-CV R^2') == 4
     assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
                      '--sensors', 'all', '--features', 'all', '--cv-splits', '0']) == 1
     assert 'needs --cv-splits' in capsys.readouterr().err
