@@ -6,7 +6,7 @@ from lateral_line_estimator import cli
 from lateral_line_estimator.bundle import load_bundle
 from lateral_line_estimator.datasets import read_dataset
 from lateral_line_estimator.features import features_from_recording, FeatureSpec
-from lateral_line_estimator.layout import NOMINAL
+from lateral_line_estimator.layout import NOMINAL, SENSORS
 from lateral_line_estimator.pretreatment import StreamPretreatment
 from lateral_line_estimator.sim.study import simulate_recording, StudyProtocol
 from lateral_line_estimator.training import (CHOICE_TOLERANCE_R2, dataset_features,
@@ -121,6 +121,22 @@ def test_train_command_keeps_the_best_feature_set_by_grouped_cv(study_dir, tmp_p
         'window 0.8 s', 'window 1.2 s']
     assert states['d']['features']['window_s'] in (0.8, 1.2)
     assert 'feature_set_choice' not in states['alpha']['selection']  # sample: one candidate
+
+
+def test_sensors_given_for_one_feature_set_only(study_dir, tmp_path, capsys):
+    out = tmp_path / 'models'
+    assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
+                     '--features', 'd=window,pooled', '--sensors', 'd=P0',
+                     '--sensors', 'd:pooled=all', '--window-s', '1.0', '--n-estimators', '4',
+                     '--cv-splits', '2']) == 0
+    candidates = json.loads((out / 'manifest.json').read_text())['states']['d'][
+        'selection']['feature_set_choice']['candidates']
+    assert candidates['window 1 s']['sensors'] == ['P0']
+    assert candidates['pooled 1 s']['sensors'] == list(SENSORS)
+    capsys.readouterr()
+    assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
+                     '--sensors', 'd:spectrogram=all']) == 1
+    assert "unknown feature set 'spectrogram'" in capsys.readouterr().err
 
 
 def test_extra_trees_train_and_pack_exactly(study_dir, tmp_path):

@@ -21,9 +21,9 @@ from tqdm import tqdm
 
 
 def _state_option(text, option):
-    """Split ``STATE=VALUE`` into (state, VALUE)."""
+    """Split ``STATE=VALUE`` (or ``STATE:SET=VALUE``) into (STATE or STATE:SET, VALUE)."""
     state, _, value = text.partition('=')
-    if state not in STATES or not value:
+    if state.partition(':')[0] not in STATES or not value:
         raise ValueError(f'{option} takes STATE=VALUE with STATE in {STATES}, got {text!r}')
     return state, value
 
@@ -109,9 +109,10 @@ def register(subparsers):
                         help='analysis.json of `lateral-line analyze`: the M_r sensors of '
                              'each state in rank order')
     parser.add_argument('--sensors', action='append', default=[],
-                        metavar='STATE=S1,S2,...|all',
+                        metavar='STATE[:SET]=S1,S2,...|all',
                         help='sensors of one state in rank order, STATE=all for the nine, '
-                             'or "all" for the nine in every state (overrides --analysis; '
+                             'or "all" for the nine in every state; STATE:SET=... gives them '
+                             'for one candidate feature set only (overrides --analysis; '
                              'repeatable, later ones win)')
     parser.add_argument('--features', '--feature-set', action='append', default=[],
                         dest='features', metavar='SETS|STATE=SETS',
@@ -157,29 +158,40 @@ def sensor_selection(analysis_path, overrides, feature_sets):
     ``feature_sets`` is ``{state: candidate feature sets}``: the analysis
     (``analysis_path``, or None) holds one selection per feature set. ``overrides`` are
     ``--sensors`` texts (STATE=S1,S2,..., STATE=all or all); they apply to every
-    candidate of their state and win over the analysis.
+    candidate of their state (``STATE:SET=...``: to that feature set's only) and win
+    over the analysis.
     """
+    given = {}
+    for text in overrides:
+        if text == 'all':
+            states, sensors, only = list(feature_sets), SENSORS, None
+        else:
+            target, names = _state_option(text, '--sensors')
+            state, _, only = target.partition(':')
+            if only and only not in FEATURE_SETS:
+                raise ValueError(f'--sensors {text!r}: unknown feature set {only!r}; known: '
+                                 f'{list(FEATURE_SETS)}')
+            states = [state]
+            sensors = SENSORS if names == 'all' else tuple(name.strip()
+                                                           for name in names.split(','))
+        for state in states:
+            given.update(((state, feature_set), (sensors, {'source': 'given',
+                                                           'm_r': len(sensors)}))
+                         for feature_set in feature_sets.get(state, ())
+                         if only in (None, '', feature_set))
     chosen = {}
+    # The analysis is read only for the feature sets some state still needs sensors for.
+    needed = sorted({feature_set for state, sets in feature_sets.items()
+                     for feature_set in sets if (state, feature_set) not in given})
     if analysis_path is not None:
         from lateral_line_estimator.analysis import load_selection
-        for feature_set in sorted({s for sets in feature_sets.values() for s in sets}):
+        for feature_set in needed:
             for state, selection in load_selection(analysis_path, feature_set).items():
                 if feature_set in feature_sets.get(state, ()):
                     chosen[state, feature_set] = (tuple(selection.sensors), {
                         'source': analysis_path.name, 'criterion': selection.criterion,
                         'm_r': selection.m_r, 'rule': selection.rule})
-    for text in overrides:
-        if text == 'all':
-            states, sensors = list(feature_sets), SENSORS
-        else:
-            state, names = _state_option(text, '--sensors')
-            states = [state]
-            sensors = SENSORS if names == 'all' else tuple(name.strip()
-                                                           for name in names.split(','))
-        for state in states:
-            chosen.update(((state, feature_set), (sensors, {'source': 'given',
-                                                            'm_r': len(sensors)}))
-                          for feature_set in feature_sets.get(state, ()))
+    chosen.update(given)
     missing = sorted({state for state, sets in feature_sets.items() for feature_set in sets
                       if (state, feature_set) not in chosen})
     if missing:
