@@ -14,8 +14,8 @@ serialises into the model bundle's manifest. The feature sets:
 - ``window+imu``: ``window`` plus roll and pitch from the accelerometer's gravity
   direction (rad) and the yaw rate (rad/s), window means.
 - ``pooled``: the same window, summarised by body region instead of per sensor: the
-  nose's mean and RMS HPV, the mean and RMS over the ranked flank sensors (Pa), and the
-  wake frequency (Hz). Averaging over a
+  nose's mean and RMS HPV and the mean and RMS over the ranked flank sensors (Pa).
+  It needs no sinusoid fit, only the window's moments. Averaging over a
   flank divides the sensors' independent drift and turbulence down, which is what a
   weak, body-wide signal (the flow speed at the follower's height, hence d) needs.
 
@@ -55,21 +55,13 @@ def _flank_pairs(sensors):
             if f'PL{k}' in sensors and f'PR{k}' in sensors]
 
 
-@dataclass(frozen=True)
-class _Regions:
-    """Column indices (into the nine sensors, in their order) of a spec's nose and flanks."""
-
-    nose: tuple
-    flanks: tuple
-
-
+@functools.lru_cache(maxsize=64)
 def _pooled_regions(sensors):
-    """Return the :class:`_Regions` of ``sensors``."""
+    """Return the nose's and the flanks' column indices among ``sensors``, nine-sensor order."""
     chosen = set(sensors)
-    return _Regions(nose=tuple(i for i, name in enumerate(SENSORS) if name in chosen
-                               and name == 'P0'),
-                    flanks=tuple(i for i, name in enumerate(SENSORS) if name in chosen
-                                 and name != 'P0'))
+    nose = tuple(i for i, name in enumerate(SENSORS) if name in chosen and name == 'P0')
+    flanks = tuple(i for i, name in enumerate(SENSORS) if name in chosen and name != 'P0')
+    return nose, flanks
 
 
 @dataclass(frozen=True)
@@ -140,13 +132,8 @@ class FeatureSpec:
         if self.feature_set == 'sample':
             return tuple(self.sensors)
         if self.feature_set == 'pooled':
-            regions = _pooled_regions(self.sensors)
-            names = []
-            if regions.nose:
-                names += ['P0_mean', 'P0_rms']
-            if regions.flanks:
-                names += ['flank_mean', 'flank_rms']
-            return tuple(names + ['freq'])
+            nose, flanks = _pooled_regions(self.sensors)
+            return ('P0_mean', 'P0_rms') * bool(nose) + ('flank_mean', 'flank_rms') * bool(flanks)
         names = [f'{name}_mean' for name in self.sensors]
         names += [f'{name}_amp' for name in self.sensors]
         names.append('freq')
@@ -220,11 +207,10 @@ def window_fit(hpv_window, rate_hz):
     Fit one window of all nine sensors: per sensor its mean and the wake sinusoids.
 
     ``hpv_window`` is (N, 9) smoothed HPV in Pa, oldest first. Returns ``(mean (9,),
-    projections (F, 2, 9), explained (F, 9), variance (9,))``: each sensor's mean (Pa),
-    its signal's projection on the orthonormal (cos, sin) pair of each frequency of
-    :data:`FREQUENCY_GRID_HZ` (Pa), the variance each frequency explains in it (Pa^2
-    times N; 0 for a sensor with NaN in the window) and its variance about the mean
-    (Pa^2). Every spec's window features
+    projections (F, 2, 9), explained (F, 9))``: each sensor's mean (Pa), its signal's
+    projection on the orthonormal (cos, sin) pair of each frequency of
+    :data:`FREQUENCY_GRID_HZ` (Pa), and the variance each frequency explains in it
+    (Pa^2 times N; 0 for a sensor with NaN in the window). Every spec's window features
     derive from this one fit (columns are independent, so a NaN sensor spoils only the
     specs that use it), which is what lets several specs share the work.
     """
@@ -232,13 +218,20 @@ def window_fit(hpv_window, rate_hz):
     projection, _ = _sinusoid_projection(len(hpv_window), rate_hz)
     projections = (projection @ hpv_window).reshape(-1, 2, hpv_window.shape[1])
     explained = projections[:, 0] * projections[:, 0] + projections[:, 1] * projections[:, 1]
-    variance = np.maximum(np.add.reduce(hpv_window * hpv_window, axis=0) / len(hpv_window)
-                          - mean * mean, 0.0)
     missing = ~np.isfinite(mean)
     if missing.any():
         # Zeros, not NaN: the specs without the sensor sum these columns with weight 0.
         explained[:, missing] = 0.0
-    return mean, projections, explained, variance
+    return mean, projections, explained
+
+
+def window_moments(hpv_window):
+    """Return each sensor's mean (9,) in Pa and variance about it (9,) in Pa^2 over a window."""
+    count = len(hpv_window)
+    mean = np.add.reduce(hpv_window, axis=0) / count
+    variance = np.maximum(np.add.reduce(hpv_window * hpv_window, axis=0) / count - mean * mean,
+                          0.0)
+    return mean, variance
 
 
 def _dominant_frequency(explained):
@@ -272,7 +265,7 @@ class _PressureFeatures:
         self.size = self.lags.stop
 
     def __call__(self, fit, rate_hz):
-        all_means, projections, all_explained, _ = fit
+        all_means, projections, all_explained = fit
         out = np.empty(self.size)
         count = len(self.columns)
         mean = out[:count] = all_means.take(self.columns)
@@ -290,49 +283,49 @@ class _PressureFeatures:
         return out
 
 
-class _PooledFeatures:
-    """One ``pooled`` spec's features from a :func:`window_fit`: region means and RMS."""
-
-    def __init__(self, spec):
-        self.regions = _pooled_regions(spec.sensors)
-        self.columns = np.array(spec.sensor_indices)
-        self.member = np.zeros(len(SENSORS))
-        self.member[self.columns] = 1.0
-        self.size = spec.n_features
-
-    def __call__(self, fit, rate_hz):
-        mean, _, explained, variance = fit
-        if not math.isfinite(mean.take(self.columns).sum()):
-            return np.full(self.size, math.nan)
-        regions = self.regions
-        out = []
-        for columns in (regions.nose, regions.flanks):
-            if columns:
-                # RMS over a region: the square root of its sensors' mean variance.
-                out += [mean.take(columns).mean(), math.sqrt(variance.take(columns).mean())]
-        out.append(_dominant_frequency(explained @ self.member)[0])
-        return np.array(out)
+@functools.lru_cache(maxsize=64)
+def _pressure_features(spec, rate_hz):
+    return _PressureFeatures(spec, rate_hz)
 
 
 @functools.lru_cache(maxsize=64)
-def _pressure_features(spec, rate_hz):
-    if spec.feature_set == 'pooled':
-        return _PooledFeatures(spec)
-    return _PressureFeatures(spec, rate_hz)
+def _pooling(sensors):
+    """Return a spec's sensor columns (k,) and its regions' averaging weights (R, k)."""
+    columns = tuple(SENSORS.index(name) for name in sensors)
+    regions = [region for region in _pooled_regions(sensors) if region]
+    weights = np.array([[1.0 / len(region) if column in region else 0.0 for column in columns]
+                        for region in regions])
+    return np.array(columns), weights
+
+
+def pooled_window_features(moments, spec):
+    """
+    Return a ``pooled`` spec's features (k,) from :func:`window_moments`.
+
+    Per region of the spec's sensors (the nose, the flanks) the mean of the sensors'
+    means and the square root of their mean variance (Pa), in the order of
+    :attr:`FeatureSpec.names`; all NaN when one of the sensors is NaN in the window.
+    """
+    mean, variance = moments
+    columns, weights = _pooling(spec.sensors)
+    out = np.empty(2 * len(weights))
+    out[0::2] = weights @ mean.take(columns)
+    out[1::2] = np.sqrt(weights @ variance.take(columns))
+    if not math.isfinite(out.sum()):
+        out[:] = math.nan
+    return out
 
 
 def pressure_window_features(fit, spec, rate_hz):
     """
     Return the pressure part (k,) of a window spec's features from a :func:`window_fit`.
 
-    ``pooled`` specs: the region features of the module docstring (all NaN when one of
-    the spec's sensors is). Other window specs: per ranked sensor the mean and the
-    oscillation amplitude (Pa), then the wake frequency (Hz; the grid frequency
-    explaining the most variance summed over the spec's sensors, refined by a parabola),
-    the left-right differences of the means (Pa) and the phase lag (rad) of each sensor
-    behind the first at that frequency, wrapped to (-pi, pi] (the order of
-    :attr:`FeatureSpec.names`). Amplitudes, frequency and lags are NaN when one of the
-    sensors is.
+    Per ranked sensor the mean and the oscillation amplitude (Pa), then the wake
+    frequency (Hz; the grid frequency explaining the most variance summed over the
+    spec's sensors, refined by a parabola), the left-right differences of the means
+    (Pa) and the phase lag (rad) of each sensor behind the first at that frequency,
+    wrapped to (-pi, pi] (the order of :attr:`FeatureSpec.names`). Amplitudes,
+    frequency and lags are NaN when one of the sensors is.
     """
     return _pressure_features(spec, rate_hz)(fit, rate_hz)
 
@@ -359,6 +352,8 @@ def window_features(hpv_window, imu_window, spec, rate_hz):
     """
     if spec.feature_set == 'sample':
         return hpv_window[-1, list(spec.sensor_indices)]
+    if spec.feature_set == 'pooled':
+        return pooled_window_features(window_moments(hpv_window), spec)
     pressure = pressure_window_features(window_fit(hpv_window, rate_hz), spec, rate_hz)
     if not spec.uses_imu:
         return pressure
@@ -389,10 +384,8 @@ class StreamFeatures:
         self._imu = np.zeros((2 * self._capacity, 6))
         self._imu_present = np.zeros(2 * self._capacity, dtype=bool)
         self._columns = [list(spec.sensor_indices) for spec in self.specs]
-        # Specs of one window length and sensors share their pressure features
-        # (``window`` with ``window+imu``; ``pooled`` has its own).
-        self._pressure_keys = [(spec.sensors, size, spec.feature_set == 'pooled')
-                               for spec, size in zip(self.specs, self._sizes)]
+        # Specs of one window length and sensors share their pressure features.
+        self._pressure_keys = [(spec.sensors, size) for spec, size in zip(self.specs, self._sizes)]
         self._count = 0
 
     @property
@@ -420,7 +413,7 @@ class StreamFeatures:
                 self._imu[row] = imu
         self._count += 1
         end = slot + self._capacity + 1
-        fits, pressure, imu_parts = {}, {}, {}
+        fits, moments, pressure, imu_parts = {}, {}, {}, {}
         vectors = []
         for spec, size, columns, key in zip(self.specs, self._sizes, self._columns,
                                             self._pressure_keys):
@@ -429,6 +422,11 @@ class StreamFeatures:
                 continue
             if spec.feature_set == 'sample':
                 vectors.append(self._hpv[end - 1, columns])
+                continue
+            if spec.feature_set == 'pooled':
+                if size not in moments:
+                    moments[size] = window_moments(self._hpv[end - size:end])
+                vectors.append(pooled_window_features(moments[size], spec))
                 continue
             if size not in fits:
                 fits[size] = window_fit(self._hpv[end - size:end], self.rate_hz)

@@ -175,7 +175,8 @@ def write_markdown(result, path):
     for state, rows in result['curves'].items():
         spec = result['specs'][state]
         for row in rows:
-            lines.append(f"| {state} | {spec['feature_set']} ({len(spec['sensors'])} sensors), "
+            sensors = f"{len(spec['sensors'])} sensor{'s' if len(spec['sensors']) > 1 else ''}"
+            lines.append(f"| {state} | {spec['feature_set']} ({sensors}), "
                          f"{spec.get('algorithm', 'random_forest')} | "
                          f"{row['n_estimators']} | "
                          f"{limit_label(row['max_leaf_nodes'], row.get('max_depth'))} | "

@@ -140,18 +140,17 @@ def test_window_features_without_imu_are_nan_only_for_the_imu():
 def test_pooled_features_are_region_means_and_rms():
     hpv, imu = wake_like()
     spec = FeatureSpec('pooled', ('PR2', 'P0', 'PL1', 'PR1'), window_s=2.0)
-    assert spec.names == ('P0_mean', 'P0_rms', 'flank_mean', 'flank_rms', 'freq')
+    assert spec.names == ('P0_mean', 'P0_rms', 'flank_mean', 'flank_rms')
     assert spec.label == 'pooled 2 s' and not spec.uses_imu
     features = features_from_recording(hpv, imu, spec, RATE_HZ)
     window = hpv[-100:]
     flanks = [SENSORS.index(name) for name in ('PL1', 'PR1', 'PR2')]
-    np.testing.assert_allclose(features[-1, :4], [
+    np.testing.assert_allclose(features[-1], [
         window[:, 0].mean(), window[:, 0].std(), window[:, flanks].mean(),
         np.sqrt(window[:, flanks].var(axis=0).mean())], rtol=1e-9)
-    assert features[-1, 4] == pytest.approx(0.8, abs=0.03), 'the wake frequency'
     # Without the nose only the flank region remains, and a NaN sensor spoils the vector.
     flank_only = FeatureSpec('pooled', ('PL1', 'PL2'), window_s=1.0)
-    assert flank_only.names == ('flank_mean', 'flank_rms', 'freq')
+    assert flank_only.names == ('flank_mean', 'flank_rms')
     hpv[-10, SENSORS.index('PL2')] = np.nan
     spoiled = features_from_recording(hpv, imu, flank_only, RATE_HZ)
     assert np.isnan(spoiled[-1]).all() and np.isfinite(spoiled[-11]).all()

@@ -46,9 +46,14 @@ def test_roll_and_pitch_models_state_their_assumption_and_have_pressure_only_twi
 
 
 def test_accuracy_on_fresh_simulated_data_matches_the_manifest(bundle, tmp_path, capsys):
-    """One new recording per grid value, another seed: near the grouped-CV figures."""
+    """
+    The study's five new recordings per grid value, another seed: near the grouped CV.
+
+    Fewer recordings do not test the claim: with one per value, d's R^2 over its seven
+    recordings ranged from 0.76 to 0.98 between three seeds, for the same models.
+    """
     assert cli.main(['simulate', '--experiment', 'all', '--imu', '--out', str(tmp_path),
-                     '--seed', '2027', '--recordings', '1', '--samples', '250']) == 0
+                     '--seed', '2027', '--recordings', '5', '--samples', '250']) == 0
     capsys.readouterr()
     assert cli.main(['evaluate', '--models', str(MODELS), '--data', str(tmp_path),
                      '--json']) == 0
