@@ -26,6 +26,8 @@ import time
 
 #: Seconds a child gets to exit after SIGINT, then after SIGTERM, before SIGKILL.
 STOP_GRACE_S = 5.0
+#: Seconds a hung child gets to write its stacks (SIGUSR1) before SIGKILL.
+_STACK_DUMP_S = 0.5
 
 PACKAGE = 'lateral_line_estimator'
 #: prctl option that makes Linux signal a child when its parent dies.
@@ -152,7 +154,8 @@ def stop_children(children, grace_s=STOP_GRACE_S):
     Stop several children together; return {name: exit code}.
 
     All get SIGINT (a node's clean shutdown), the survivors SIGTERM after ``grace_s``,
-    then SIGKILL; their process groups are killed last, so nothing they started stays.
+    then SIGUSR1 (a node writes its threads' stacks to its log: where it hung) and
+    SIGKILL; their process groups are killed last, so nothing they started stays.
     """
     for signum in (signal.SIGINT, signal.SIGTERM):
         running = [child for child in children if child.running()]
@@ -161,6 +164,11 @@ def stop_children(children, grace_s=STOP_GRACE_S):
         deadline = time.monotonic() + grace_s
         while any(child.running() for child in running) and time.monotonic() < deadline:
             time.sleep(0.02)
+    hung = [child for child in children if child.running()]
+    for child in hung:
+        child.process.send_signal(signal.SIGUSR1)
+    if hung:
+        time.sleep(_STACK_DUMP_S)
     for child in children:
         if child.running():
             child.signal_group(signal.SIGKILL)

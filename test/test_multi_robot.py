@@ -109,6 +109,12 @@ class Followers:
         self.monitor.close()
         return codes
 
+    def logs_of_failures(self, codes):
+        """Return the last lines of the log of every child whose exit code was not 0."""
+        return {f'{name}/{child}': self.stacks[name].children[child].log_text()[-4000:]
+                for name, stack_codes in codes.items()
+                for child, code in stack_codes.items() if code != 0}
+
 
 @pytest.fixture
 def bundle_dir(tmp_path_factory):
@@ -133,7 +139,8 @@ def test_two_followers_in_two_namespaces_keep_their_estimates_apart(tmp_path, bu
         if listener is not None:
             assert listener.stop() == 0, listener.log_text()
         codes = followers.close()
-    assert all(code == 0 for stack in codes.values() for code in stack.values()), codes
+    assert all(code == 0 for stack in codes.values() for code in stack.values()), (
+        codes, followers.logs_of_failures(codes))
     flow_s = LEAD_IN_S + 2.0  # past the tare, the smoothing and the median's window
     for name, yaw in (('follower1', YAW_RAD), ('follower2', -YAW_RAD)):
         times, _ = followers.series(name, 'alpha')

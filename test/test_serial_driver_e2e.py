@@ -168,15 +168,18 @@ def test_stuck_and_flagged_sensors_are_withheld(graph, boards, tmp_path):  # noq
 
 def test_driver_process_resumes_after_an_unplug_and_stops_cleanly(boards, tmp_path):
     link = tmp_path / 'board'
+    log_path = tmp_path / 'driver.log'
     ros = RosGraph()
     driver = None
     try:
         collector = ros.collector()
         # The driver starts first, without a board: it waits for the port.
-        driver = subprocess.Popen(
-            [sys.executable, '-m', 'lateral_line_estimator.nodes.serial_driver', '--ros-args',
-             '-r', f'__ns:={ros.namespace}', '-p', f'port:={link}',
-             '-p', 'reconnect_period_s:=0.2', '-p', 'diagnostics_period_s:=0.25'])
+        with open(log_path, 'wb') as log:
+            driver = subprocess.Popen(
+                [sys.executable, '-m', 'lateral_line_estimator.nodes.serial_driver',
+                 '--ros-args', '-r', f'__ns:={ros.namespace}', '-p', f'port:={link}',
+                 '-p', 'reconnect_period_s:=0.2', '-p', 'diagnostics_period_s:=0.25'],
+                stderr=log)
         assert wait_for(lambda: collector.link_values().get('port_state') == 'waiting for port',
                         20)
         process, _, stats_path, _ = boards(
@@ -190,6 +193,11 @@ def test_driver_process_resumes_after_an_unplug_and_stops_cleanly(boards, tmp_pa
         assert wait_for(lambda: len(collector.pressure['p0']) > before + 50)
         stats = finish(process, stats_path)
         assert stats['unplugs'] == 1
+        # SIGUSR1 writes the node's stacks to its log (what stop_children sends a hung
+        # node before SIGKILL) and leaves it running.
+        driver.send_signal(signal.SIGUSR1)
+        assert wait_for(lambda: 'most recent call first' in log_path.read_text(), 10)
+        assert 'run_node' in log_path.read_text() and driver.poll() is None
         driver.send_signal(signal.SIGTERM)
         assert driver.wait(timeout=10) == 0
     finally:

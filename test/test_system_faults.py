@@ -61,7 +61,8 @@ def followers(tmp_path_factory):
         runs.run_for(RUN_S)
     finally:
         codes = runs.close()
-    assert all(code == 0 for stack in codes.values() for code in stack.values()), codes
+    assert all(code == 0 for stack in codes.values() for code in stack.values()), (
+        codes, runs.logs_of_failures(codes))
     return runs
 
 

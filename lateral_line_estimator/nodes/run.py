@@ -5,13 +5,19 @@ The start-up and shutdown every node's ``main`` shares: init, run, clean exit, e
 Ctrl-C does: a clean shutdown and exit code 0. An error the node raises while it is
 built or run exits with code 1 after one message.
 
+``SIGUSR1`` writes every thread's Python stack to standard error (``faulthandler``): a
+node that ignores SIGINT and SIGTERM gets it before SIGKILL
+(``system.stop_children``), so its log shows where it hung.
+
 Once the node is built, everything alive (modules, the model bundle, the node) is moved
 out of the garbage collector's generations (``gc.freeze``): the collector then no
 longer walks those tens of thousands of objects on every full collection, a pause of
 about 10 ms on the test host, in the path of every frame.
 """
 
+import faulthandler
 import gc
+import signal
 import sys
 
 import rclpy
@@ -28,6 +34,7 @@ def run_node(name, node_factory, args=None, errors=(ValueError,), report=None,
     goes to ``report(error)`` (default: ``<name>: <error>`` printed to standard error)
     and gives exit code 1. In every case the node is destroyed and rclpy shut down.
     """
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
     node = None
     try:
