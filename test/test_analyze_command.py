@@ -4,6 +4,7 @@ import json
 
 from lateral_line_estimator.analysis import load_selection
 from lateral_line_estimator.cli import main
+from lateral_line_estimator.datasets import write_metadata
 import pytest
 from test_analysis_runner import write_synthetic_study
 
@@ -64,3 +65,18 @@ def test_features_all_analyses_every_feature_set():
     assert feature_sets() == ('sample',)
     assert feature_sets('--features', 'all') == FEATURE_SETS
     assert feature_sets('--features', 'window', 'sample', 'window') == ('window', 'sample')
+
+
+def test_feature_sets_without_sample_print_their_own_tables(tmp_path, capsys):
+    data = tmp_path / 'data'
+    data.mkdir()
+    write_synthetic_study(data, 'f', samples=20)
+    # At 5 Hz the default 2 s window spans 10 of the 20 samples.
+    write_metadata(data, {'rate_hz': 5.0, 'smoothing': {'sigma_s': 0.04, 'width_sigmas': 3.0}})
+    assert main(['analyze', '--data', str(data), '--out', str(tmp_path / 'out'),
+                 '--features', 'pooled', 'window', *FAST]) == 0
+    out = capsys.readouterr().out
+    assert 'feature set pooled:' in out and 'feature set window:' in out
+    assert out.count('f: C') == 2
+    summary = json.loads((tmp_path / 'out' / 'analysis.json').read_text())
+    assert list(summary['experiments']['f']['feature_sets']) == ['pooled', 'window']

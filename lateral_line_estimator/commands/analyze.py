@@ -140,11 +140,14 @@ def run(args):
     write_report(result, args.out, header)
     print(f'wrote {args.out / "analysis.json"}, {args.out / "report.md"} and figures '
           f'in {time.monotonic() - started:.0f} s')
-    for name, row in main_table(result.summary).items():
-        spec = STATE_SPECS[row['state']]
-        scale, unit = spec.report_scale, spec.report_unit
-        print(f'{name:>12}: {row["criterion"]} M_r={row["m_r"]}  R^2 in-sample '
-              f'{row["r2_in_sample"]:.3f} grouped CV {row["r2_grouped_cv"]:.3f}  MAE '
-              f'in-sample {row["mae_in_sample"] * scale:.3g} {unit} grouped CV '
-              f'{row["mae_grouped_cv"] * scale:.3g} {unit}')
+    for feature_set in settings.feature_sets:
+        if len(settings.feature_sets) > 1:
+            print(f'feature set {feature_set}:')
+        for name, row in main_table(result.summary, feature_set).items():
+            spec = STATE_SPECS[row['state']]
+            scale, unit = spec.report_scale, spec.report_unit
+            print(f'{name:>12}: {row["criterion"]} M_r={row["m_r"]}  R^2 in-sample '
+                  f'{row["r2_in_sample"]:.3f} grouped CV {row["r2_grouped_cv"]:.3f}  MAE '
+                  f'in-sample {row["mae_in_sample"] * scale:.3g} {unit} grouped CV '
+                  f'{row["mae_grouped_cv"] * scale:.3g} {unit}')
     return 0
