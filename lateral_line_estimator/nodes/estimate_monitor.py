@@ -75,13 +75,16 @@ class EstimateMonitor:
                    for subscription in self._subscriptions[namespace])
 
     def close(self):
-        """Stop spinning and shut the private context down."""
+        """Stop spinning, shut the private context down and free it."""
         self._stopping.set()
         self._thread.join(timeout=5)
         self._executor.remove_node(self.node)
         self.node.destroy_node()
         self._executor.shutdown()
         self.context.try_shutdown()
+        # Freed now, not by the garbage collector while the interpreter exits, when the
+        # DDS library's own globals may already be gone.
+        self.context.destroy()
 
     def __enter__(self):
         return self
