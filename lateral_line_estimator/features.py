@@ -14,10 +14,10 @@ serialises into the model bundle's manifest. The feature sets:
 - ``window+imu``: ``window`` plus roll and pitch from the accelerometer's gravity
   direction (rad) and the yaw rate (rad/s), window means.
 - ``pooled``: the same window, summarised by body region instead of per sensor: the
-  nose's mean and RMS HPV and the mean and RMS over the ranked flank sensors (Pa).
-  It needs no sinusoid fit, only the window's moments. Averaging over a
-  flank divides the sensors' independent drift and turbulence down, which is what a
-  weak, body-wide signal (the flow speed at the follower's height, hence d) needs.
+  nose's mean and RMS HPV and the mean and RMS over the ranked flank sensors (Pa),
+  from the window's moments alone (no sinusoid fit). Averaging over the flank divides
+  the sensors' independent drift and turbulence down, which is what a weak, body-wide
+  signal (the flow speed at the follower's height, hence d) needs.
 
 :class:`StreamFeatures` (one sample at a time, several specs sharing their work) and
 :func:`features_from_recording` (a whole recording) compute the same windows the same
@@ -34,7 +34,7 @@ import numpy as np
 
 #: Feature sets a spec may name, in the order ``train`` prefers them when their
 #: grouped-CV R^2 ties: the study's, then per sensor, with the IMU, and pooled last (it
-#: trades per-sensor detail for noise, so it must win outright).
+#: gives up per-sensor detail for less noise, so it must win outright).
 FEATURE_SETS = ('sample', 'window', 'window+imu', 'pooled')
 #: Window length in s of window feature sets when a spec gives none.
 DEFAULT_WINDOW_S = 2.0
@@ -234,14 +234,6 @@ def window_moments(hpv_window):
     return mean, variance
 
 
-def _dominant_frequency(explained):
-    """Return the grid frequency (Hz) explaining the most (parabola-refined) and its index."""
-    best = int(explained.argmax())
-    offset = (_peak_offset(*explained[best - 1:best + 2].tolist())
-              if 0 < best < len(explained) - 1 else 0.0)
-    return FREQUENCY_GRID_HZ[best] + offset * _FREQUENCY_STEP_HZ, best
-
-
 class _PressureFeatures:
     """One window spec's pressure features from a :func:`window_fit`, laid out once."""
 
@@ -273,7 +265,11 @@ class _PressureFeatures:
         if not math.isfinite(mean.sum()):
             out[self.amplitudes] = out[self.frequency] = out[self.lags] = math.nan
             return out
-        out[self.frequency], best = _dominant_frequency(all_explained @ self.member)
+        explained = all_explained @ self.member
+        best = int(explained.argmax())
+        offset = (_peak_offset(*explained[best - 1:best + 2].tolist())
+                  if 0 < best < len(explained) - 1 else 0.0)
+        out[self.frequency] = FREQUENCY_GRID_HZ[best] + offset * _FREQUENCY_STEP_HZ
         inverse = _sinusoid_projection(self.window_samples, rate_hz)[1][best]
         cosine, sine = inverse @ projections[best].take(self.columns, axis=1)
         out[self.amplitudes] = np.hypot(cosine, sine)

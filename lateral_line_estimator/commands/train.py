@@ -118,7 +118,8 @@ def register(subparsers):
                         dest='features', metavar='SETS|STATE=SETS',
                         help=f'feature set {FEATURE_SETS} of every state, or of one state; '
                              f'several (comma-separated, or "{ALL_FEATURE_SETS}") train each '
-                             'and keep the simplest within 0.001 of the best grouped-CV R^2; '
+                             f'and keep the first in the order {FEATURE_SETS} within 0.001 of '
+                             'the best grouped-CV R^2; '
                              'repeatable, later ones win (default: sample, as in the study)')
     parser.add_argument('--window-s', action='append', default=[],
                         metavar='SECONDS[,...]|STATE=SECONDS[,...]',
