@@ -4,9 +4,9 @@ How well d can be estimated from windows of the d experiment's HPVs, at best.
 The vertical distance d reaches the skin in two ways only: the wake's oscillation
 weakens with |d| (the vortex segments' finite span), and the flume's velocity profile
 changes the mean pressure with the follower's height (the sign of d). This script
-measures what those two signals allow, separately from the shipped features and
-forests: per window it takes the nose's mean and RMS HPV and the mean over the eight
-flank sensors (Pa), trains on one dataset (typically many more recordings per value
+measures what those two signals allow, separately from the shipped forests: per
+window it takes three of the ``pooled`` features over all nine sensors (the nose's mean
+and RMS HPV, the mean over the eight flank sensors; Pa), trains on one dataset (typically many more recordings per value
 than the study's five) and scores on others (R^2 on every window):
 
 - ``extra trees``: 200 extremely randomised trees, at least 20 samples per leaf;
@@ -24,34 +24,29 @@ import argparse
 from pathlib import Path
 
 from lateral_line_estimator.datasets import read_dataset
+from lateral_line_estimator.features import FeatureSpec
 from lateral_line_estimator.layout import SENSORS
-from lateral_line_estimator.training import dataset_rate_hz, recording_groups, state_values
+from lateral_line_estimator.training import dataset_features, dataset_rate_hz, state_values
 import numpy as np
 from sklearn.discriminant_analysis import QuadraticDiscriminantAnalysis
 from sklearn.ensemble import ExtraTreesRegressor
 from sklearn.metrics import r2_score
 
-#: Flank sensors, pooled into one mean: their independent drifts average down.
-_FLANKS = [SENSORS.index(name) for name in SENSORS if name != 'P0']
-_NOSE = SENSORS.index('P0')
+#: The ``pooled`` features that carry d: the nose's mean and RMS, the flanks' mean.
+_COLUMNS = ('P0_mean', 'P0_rms', 'flank_mean')
 
 
 def window_features(directory, window_s, stride):
     """Return (features (n, 3), d (n,) m) of every ``stride``-th full window of d.csv."""
     dataset = read_dataset(Path(directory) / 'd.csv')
-    size = int(round(window_s * dataset_rate_hz(dataset)))
-    groups = recording_groups(dataset)
-    values = state_values(dataset, 'd')
-    rows, truth = [], []
-    for group in np.unique(groups):
-        index = np.flatnonzero(groups == group)
-        hpv = dataset.hpv[index[np.argsort(dataset.sample[index], kind='stable')]]
-        for end in range(size, len(hpv) + 1, stride):
-            window = hpv[end - size:end]
-            rows.append((window[:, _NOSE].mean(), window[:, _NOSE].std(),
-                         window[:, _FLANKS].mean()))
-            truth.append(values[index[0]])
-    return np.array(rows), np.array(truth)
+    spec = FeatureSpec('pooled', SENSORS, window_s)
+    features = dataset_features(dataset, spec, dataset_rate_hz(dataset))
+    features = features[:, [spec.names.index(name) for name in _COLUMNS]]
+    full = np.flatnonzero(np.isfinite(features).all(axis=1))
+    # Every stride-th window of each recording, counted from its first full one.
+    sample = np.asarray(dataset.sample)[full] - spec.warmup_samples(dataset_rate_hz(dataset))
+    taken = full[sample % stride == 0]
+    return features[taken], state_values(dataset, 'd')[taken]
 
 
 def gaussian_bayes(features, truth):
