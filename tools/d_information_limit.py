@@ -4,10 +4,11 @@ How well d can be estimated from windows of the d experiment's HPVs, at best.
 The vertical distance d reaches the skin in two ways only: the wake's oscillation
 weakens with |d| (the vortex segments' finite span), and the flume's velocity profile
 changes the mean pressure with the follower's height (the sign of d). This script
-measures what those two signals allow, separately from the shipped forests: per
-window it takes three of the ``pooled`` features over all nine sensors (the nose's mean
-and RMS HPV, the mean over the eight flank sensors; Pa), trains on one dataset (typically many more recordings per value
-than the study's five) and scores on others (R^2 on every window):
+measures what those two signals allow, separately from the shipped forests: per window
+it takes three of the ``pooled`` features over all nine sensors (the nose's mean and RMS
+HPV, the mean over the eight flank sensors; Pa), trains on one dataset (typically many
+more recordings per value than the study's five) and scores on others (R^2 on every
+window):
 
 - ``extra trees``: 200 extremely randomised trees, at least 20 samples per leaf;
 - ``Gaussian Bayes``: quadratic discriminant analysis over the grid values, estimate =
