@@ -157,4 +157,8 @@ def test_two_followers_in_two_namespaces_keep_their_estimates_apart(tmp_path, bu
     printed = [float(value) for value in
                re.findall(r'^yaw ([+-][0-9.]+) deg', listener.log_text(), re.M)]
     assert len(printed) > 100, listener.log_text()[-2000:]
-    assert abs(np.median(printed) - np.degrees(YAW_RAD)) < 7.0 and min(printed) > 0
+    # Its first lines come from the warm-up after the tare, when yaw is still near 0 and may
+    # print -0.1; its last 100 lines (the run's last 2 s at 50 Hz) are all past flow_s.
+    steady_printed = printed[-100:]
+    assert abs(np.median(steady_printed) - np.degrees(YAW_RAD)) < 7.0, steady_printed
+    assert min(steady_printed) > 0, steady_printed
