@@ -59,6 +59,16 @@ class Dataset:
         """Return the experiment name (the file's stem: a state name or 'joint')."""
         return self.path.stem
 
+    @property
+    def swept(self):
+        """
+        Return True for a study file: one state on its grid, so MAE per value means something.
+
+        In a joint file every recording draws its own values, so grouping by value would
+        give one entry per recording.
+        """
+        return len(self.states) == 1
+
     def __len__(self):
         """Return the number of samples (rows)."""
         return len(self.sample)

@@ -53,13 +53,14 @@ def evaluate_model(model, dataset, rate_hz, state=None):
 
     ``dataset`` is a study experiment file or a joint file (``datasets.read_dataset``)
     holding smoothed HPVs; features are formed recording by recording exactly as in
-    training, and warm-up rows are left out.
+    training, and warm-up rows are left out. MAE per value only for a study file
+    (``Dataset.swept``).
     """
     from lateral_line_estimator.training import dataset_features, state_values
     features = dataset_features(dataset, model.features, rate_hz)
     keep = np.isfinite(features).all(axis=1)
     truth = state_values(dataset, state or model.state)[keep]
-    return regression_metrics(truth, model.predict(features[keep]))
+    return regression_metrics(truth, model.predict(features[keep]), per_value=dataset.swept)
 
 
 def check_same_pretreatment(bundle_settings, dataset_metadata, where):

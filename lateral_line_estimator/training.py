@@ -186,12 +186,14 @@ def train_state_model(dataset, state, spec, settings=ForestSettings(), random_st
         raise ValueError(f'no complete feature rows for {state} in {dataset_name or "dataset"}')
     forest = make_forest(spec.n_features, settings, random_state, n_jobs=n_jobs)
     forest.fit(features, values)
-    metrics = {'in_sample': regression_metrics(values, forest.predict(features))}
+    per_value = dataset.swept
+    metrics = {'in_sample': regression_metrics(values, forest.predict(features), per_value)}
     if cv_splits:
         predicted = grouped_cv_predict(
             make_forest(spec.n_features, settings, random_state, n_jobs=n_jobs),
             features, values, folds, cv_splits)
-        metrics['grouped_cv'] = {**regression_metrics(values, predicted), 'n_splits': cv_splits}
+        metrics['grouped_cv'] = {**regression_metrics(values, predicted, per_value),
+                                 'n_splits': cv_splits}
     packed = PackedForest.from_sklearn(forest)
     state_spec = STATE_SPECS[state]
     return StateModel(

@@ -51,7 +51,9 @@ def test_json_report_per_state(bundle_and_data, capsys):
     assert 0 < report['alpha']['mae'] < 0.3
     assert len(report['alpha']['mae_per_value']) == 19
     for metrics in report.values():
-        assert {'mae', 'r2', 'n', 'mae_per_value'} <= set(metrics)
+        assert {'mae', 'r2', 'n'} <= set(metrics)
+    # Every joint recording has values of its own: no per-value list of one entry each.
+    assert 'mae_per_value' not in report['beta']
 
 
 def test_table_report_and_state_choice(bundle_and_data, capsys):

@@ -180,6 +180,7 @@ def test_train_on_the_joint_protocol(tmp_path):
     for model in bundle.models.values():
         assert model.dataset['file'] == 'joint.csv' and model.dataset['recordings'] == 6
         assert model.metrics['grouped_cv']['n_splits'] == 2
+        assert 'mae_per_value' not in model.metrics['grouped_cv']
     assert bundle.models['gamma'].features.feature_set == 'window+imu'
     states = json.loads((out / 'manifest.json').read_text())['states']
     assert states['alpha']['assumptions'] == []

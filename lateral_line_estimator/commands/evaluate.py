@@ -67,7 +67,7 @@ def _print_table(results, out):
     for state, metrics in results.items():
         spec = STATE_SPECS[state]
         per_value = ', '.join(f'{spec.to_report(value):g}: {spec.to_report(mae):.3g}'
-                              for value, mae in metrics['mae_per_value'])
+                              for value, mae in metrics.get('mae_per_value', ()))
         print(f'{state:6} {metrics["file"]:12} {metrics["n"]:7d} {metrics["r2"]:7.3f} '
               f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3}  '
               f'[{spec.report_unit}] {per_value}', file=out)
