@@ -1,4 +1,4 @@
-"""The shipped bundle in models/: loads, checksums match, accuracy as its manifest claims."""
+"""The shipped bundles in models/: load, checksums match, accuracy as their manifests claim."""
 
 import hashlib
 import json
@@ -17,6 +17,11 @@ def bundle():
     return load_bundle(MODELS)
 
 
+@pytest.fixture(scope='module')
+def joint_bundle():
+    return load_bundle(MODELS / 'joint')
+
+
 def test_all_seven_states_load_and_are_labelled_simulated(bundle):
     assert tuple(bundle.models) == STATES
     assert bundle.simulated is True
@@ -24,10 +29,14 @@ def test_all_seven_states_load_and_are_labelled_simulated(bundle):
 
 
 def test_checksums_and_size_budget():
-    manifest = json.loads((MODELS / 'manifest.json').read_text())
-    for state, entry in manifest['states'].items():
-        data = (MODELS / entry['file']).read_bytes()
-        assert hashlib.sha256(data).hexdigest() == entry['sha256'], state
+    manifests = list(MODELS.rglob('manifest.json'))
+    assert {path.parent for path in manifests} == {MODELS, MODELS / 'joint',
+                                                   MODELS / 'pressure_only'}
+    for manifest_path in manifests:
+        manifest = json.loads(manifest_path.read_text())
+        for state, entry in manifest['states'].items():
+            data = (manifest_path.parent / entry['file']).read_bytes()
+            assert hashlib.sha256(data).hexdigest() == entry['sha256'], (manifest_path, state)
     total = sum(path.stat().st_size for path in MODELS.rglob('*') if path.is_file())
     assert total < 25e6
 
@@ -63,3 +72,34 @@ def test_accuracy_on_fresh_simulated_data_matches_the_manifest(bundle, tmp_path,
         claimed = bundle.models[state].metrics['grouped_cv']
         assert metrics['r2'] > claimed['r2'] - 0.1, state
         assert metrics['mae'] < 2.0 * claimed['mae'] + 1e-3, state
+
+
+def test_joint_bundle_is_trained_on_states_varying_together(bundle, joint_bundle):
+    assert tuple(joint_bundle.models) == STATES and joint_bundle.simulated is True
+    # Same pretreatment: the estimator's parameters serve either bundle unchanged.
+    assert joint_bundle.pretreatment == bundle.pretreatment
+    for state, model in joint_bundle.models.items():
+        assert model.dataset['file'] == 'joint.csv', state
+        assert model.dataset['recordings'] >= 1000, state
+
+
+def test_joint_bundle_accuracy_on_fresh_joint_data_matches_its_manifest(joint_bundle, tmp_path,
+                                                                       capsys):
+    """200 new joint recordings (another seed): near the bundle's grouped CV on joint.csv."""
+    assert cli.main(['simulate', '--experiment', 'joint', '--imu', '--out', str(tmp_path),
+                     '--seed', '2027', '--joint-recordings', '200']) == 0
+    capsys.readouterr()
+    assert cli.main(['evaluate', '--models', str(MODELS / 'joint'), '--data', str(tmp_path),
+                     '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report) == set(STATES)
+    for state, metrics in report.items():
+        claimed = joint_bundle.models[state].metrics['grouped_cv']
+        assert metrics['r2'] > claimed['r2'] - 0.1, state
+        assert metrics['mae'] < 1.5 * claimed['mae'] + 1e-3, state
+    # Where the states vary together the study bundle fails and the joint one does not.
+    assert cli.main(['evaluate', '--models', str(MODELS), '--data', str(tmp_path),
+                     '--json', '--states', 'A', 'f']) == 0
+    study_report = json.loads(capsys.readouterr().out)
+    for state in ('A', 'f'):
+        assert study_report[state]['r2'] < 0.0 < 0.5 < report[state]['r2'], state
