@@ -83,8 +83,8 @@ def test_joint_bundle_is_trained_on_states_varying_together(bundle, joint_bundle
         assert model.dataset['recordings'] >= 1000, state
 
 
-def test_joint_bundle_accuracy_on_fresh_joint_data_matches_its_manifest(joint_bundle, tmp_path,
-                                                                       capsys):
+def test_joint_bundle_accuracy_on_fresh_joint_data_matches_its_manifest(
+        joint_bundle, tmp_path, capsys):
     """200 new joint recordings (another seed): near the bundle's grouped CV on joint.csv."""
     assert cli.main(['simulate', '--experiment', 'joint', '--imu', '--out', str(tmp_path),
                      '--seed', '2027', '--joint-recordings', '200']) == 0
