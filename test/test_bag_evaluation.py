@@ -8,7 +8,7 @@ with ``record_bag``; both are built once per session and shared with test_bag_re
 
 import json
 import math
-import types
+from pathlib import Path
 
 from lateral_line_estimator import cli
 from lateral_line_estimator.bag_evaluation import (bag_metrics, estimate_bag,
@@ -16,6 +16,7 @@ from lateral_line_estimator.bag_evaluation import (bag_metrics, estimate_bag,
                                                    tare_frames_with_flow)
 from lateral_line_estimator.bagio import (BagReader, BagWriter, RECORDED_TOPICS, TYPESTORE)
 from lateral_line_estimator.bundle import load_bundle, write_bundle
+from lateral_line_estimator.datasets import Dataset
 from lateral_line_estimator.estimator import EstimateFlag, OnlineEstimator, SensorFrame
 from lateral_line_estimator.features import FeatureSpec
 from lateral_line_estimator.layout import NOMINAL
@@ -50,8 +51,9 @@ def small_bundle_dir(tmp_path_factory):
         models = {}
         for state, spec in SPECS.items():
             table = simulate_table(experiment_jobs(state, PROTOCOL), PROTOCOL)
-            dataset = types.SimpleNamespace(
-                states=np.array([state]), values=table.values, recording=table.recording,
+            dataset = Dataset(
+                path=Path(f'{state}.csv'), states=(state,), values=table.values,
+                recording=table.recording,
                 sample=table.sample, hpv=table.hpv, imu=table.imu,
                 metadata={'rate_hz': RATE_HZ, 'smoothing': PROTOCOL.smoothing.to_dict(),
                           'tare_samples': PROTOCOL.tare_samples})

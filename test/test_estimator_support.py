@@ -6,10 +6,11 @@ The bundle is trained the robot's way: each simulated recording starts in still 
 module fits small forests on them. Built once per test session (a few seconds).
 """
 
-import types
+from pathlib import Path
 
 from lateral_line_estimator.bundle import write_bundle
 from lateral_line_estimator.commands.bench import simulated_frames
+from lateral_line_estimator.datasets import Dataset
 from lateral_line_estimator.features import features_from_recording, FeatureSpec
 from lateral_line_estimator.layout import NOMINAL, STATE_SPECS
 from lateral_line_estimator.pretreatment import pretreat_recording, PretreatmentSettings
@@ -59,9 +60,8 @@ def _study_dataset(state, seeds=(1, 2, 3)):
             values.append(np.full(FLOW_SAMPLES, value))
             recording.append(np.full(FLOW_SAMPLES, seed))
             sample.append(np.arange(FLOW_SAMPLES))
-    # The attributes of datasets.Dataset that training reads.
-    return types.SimpleNamespace(
-        states=np.array([state]), values=np.concatenate(values),
+    return Dataset(
+        path=Path(f'{state}.csv'), states=(state,), values=np.concatenate(values),
         recording=np.concatenate(recording), sample=np.concatenate(sample),
         hpv=np.concatenate(hpv), imu=np.concatenate(imu),
         metadata={'rate_hz': RATE_HZ, 'smoothing': SETTINGS.smoothing.to_dict(),
