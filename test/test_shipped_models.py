@@ -12,6 +12,25 @@ import pytest
 MODELS = Path(__file__).resolve().parent.parent / 'models'
 
 
+def evaluated_on_fresh_data(models_dir, data_dir, capsys, *simulate_options):
+    """Simulate fresh data into ``data_dir`` and return ``evaluate --json``'s report."""
+    assert cli.main(['simulate', '--imu', '--out', str(data_dir), '--seed', '2027',
+                     *simulate_options]) == 0
+    capsys.readouterr()
+    assert cli.main(['evaluate', '--models', str(models_dir), '--data', str(data_dir),
+                     '--json']) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def assert_near_the_grouped_cv(bundle, report, mae_factor):
+    """Every state's R^2 within 0.1 of its grouped CV, its MAE within ``mae_factor`` of it."""
+    assert set(report) == set(STATES)
+    for state, metrics in report.items():
+        claimed = bundle.models[state].metrics['grouped_cv']
+        assert metrics['r2'] > claimed['r2'] - 0.1, state
+        assert metrics['mae'] < mae_factor * claimed['mae'] + 1e-3, state
+
+
 @pytest.fixture(scope='module')
 def bundle():
     return load_bundle(MODELS)
@@ -61,17 +80,9 @@ def test_accuracy_on_fresh_simulated_data_matches_the_manifest(bundle, tmp_path,
     Fewer recordings do not test the claim: with one per value, d's R^2 over its seven
     recordings ranged from 0.76 to 0.98 between three seeds, for the same models.
     """
-    assert cli.main(['simulate', '--experiment', 'all', '--imu', '--out', str(tmp_path),
-                     '--seed', '2027', '--recordings', '5', '--samples', '250']) == 0
-    capsys.readouterr()
-    assert cli.main(['evaluate', '--models', str(MODELS), '--data', str(tmp_path),
-                     '--json']) == 0
-    report = json.loads(capsys.readouterr().out)
-    assert set(report) == set(STATES)
-    for state, metrics in report.items():
-        claimed = bundle.models[state].metrics['grouped_cv']
-        assert metrics['r2'] > claimed['r2'] - 0.1, state
-        assert metrics['mae'] < 2.0 * claimed['mae'] + 1e-3, state
+    report = evaluated_on_fresh_data(MODELS, tmp_path, capsys, '--experiment', 'all',
+                                     '--recordings', '5', '--samples', '250')
+    assert_near_the_grouped_cv(bundle, report, mae_factor=2.0)
 
 
 def test_joint_bundle_is_trained_on_states_varying_together(bundle, joint_bundle):
@@ -86,17 +97,9 @@ def test_joint_bundle_is_trained_on_states_varying_together(bundle, joint_bundle
 def test_joint_bundle_accuracy_on_fresh_joint_data_matches_its_manifest(
         joint_bundle, tmp_path, capsys):
     """200 new joint recordings (another seed): near the bundle's grouped CV on joint.csv."""
-    assert cli.main(['simulate', '--experiment', 'joint', '--imu', '--out', str(tmp_path),
-                     '--seed', '2027', '--joint-recordings', '200']) == 0
-    capsys.readouterr()
-    assert cli.main(['evaluate', '--models', str(MODELS / 'joint'), '--data', str(tmp_path),
-                     '--json']) == 0
-    report = json.loads(capsys.readouterr().out)
-    assert set(report) == set(STATES)
-    for state, metrics in report.items():
-        claimed = joint_bundle.models[state].metrics['grouped_cv']
-        assert metrics['r2'] > claimed['r2'] - 0.1, state
-        assert metrics['mae'] < 1.5 * claimed['mae'] + 1e-3, state
+    report = evaluated_on_fresh_data(MODELS / 'joint', tmp_path, capsys, '--experiment',
+                                     'joint', '--joint-recordings', '200')
+    assert_near_the_grouped_cv(joint_bundle, report, mae_factor=1.5)
     # Where the states vary together the study bundle fails and the joint one does not.
     assert cli.main(['evaluate', '--models', str(MODELS), '--data', str(tmp_path),
                      '--json', '--states', 'A', 'f']) == 0
