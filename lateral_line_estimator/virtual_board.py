@@ -20,6 +20,7 @@ driver never receives stale frames.
 """
 
 import argparse
+import fcntl
 import gc
 import json
 import math
@@ -27,7 +28,9 @@ import os
 from pathlib import Path
 import select
 import signal
+import struct
 import sys
+import termios
 import time
 import tty
 
@@ -303,6 +306,31 @@ class PseudoTerminal:
             temporary.replace(self._link)
         print(self.path, flush=True)
 
+    def drain(self, timeout_s=1.0):
+        """
+        Wait until a listening reader has read every byte written (at most ``timeout_s``).
+
+        Closing the master discards what the reader has not read yet; a real board's last
+        frames are on the wire when it stops, so a session's end waits for them.
+        """
+        if self.master is None or not self.listened():
+            return
+        try:
+            reader_side = os.open(self.path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError:
+            return
+        try:
+            deadline = time.monotonic() + timeout_s
+            # The kernel moves written bytes to the reader's queue asynchronously: look
+            # only after a moment, and for an empty queue twice in a row.
+            empty_polls = 0
+            while empty_polls < 2 and time.monotonic() < deadline:
+                time.sleep(0.01)
+                pending = fcntl.ioctl(reader_side, termios.FIONREAD, b'\0' * 4)
+                empty_polls = empty_polls + 1 if struct.unpack('i', pending)[0] == 0 else 0
+        finally:
+            os.close(reader_side)
+
     def close(self):
         """Close the pseudo-terminal: the reader sees the device vanish."""
         if self._link is not None:
@@ -410,6 +438,7 @@ def run(args, stop):
             if handle is not None:
                 handle.close()
         if terminal is not None:
+            terminal.drain()
             terminal.close()
     return stats
 
