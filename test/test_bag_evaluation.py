@@ -53,8 +53,7 @@ def small_bundle_dir(tmp_path_factory):
             table = simulate_table(experiment_jobs(state, PROTOCOL), PROTOCOL)
             dataset = Dataset(
                 path=Path(f'{state}.csv'), states=(state,), values=table.values,
-                recording=table.recording,
-                sample=table.sample, hpv=table.hpv, imu=table.imu,
+                recording=table.recording, sample=table.sample, hpv=table.hpv, imu=table.imu,
                 metadata={'rate_hz': RATE_HZ, 'smoothing': PROTOCOL.smoothing.to_dict(),
                           'tare_samples': PROTOCOL.tare_samples})
             models[state] = train_state_model(
