@@ -80,7 +80,7 @@ setup(
             'lateral-line = lateral_line_estimator.cli:main',
             'estimator = lateral_line_estimator.nodes.estimator_node:main',
             'serial_driver = lateral_line_estimator.nodes.serial_driver:main',
-            'virtual_stm32 = lateral_line_estimator.virtual_board:main',
+            'virtual_stm32 = lateral_line_estimator.commands.virtual_stm32:main',
             'bag_replay = lateral_line_estimator.nodes.bag_replay:main',
         ],
     },

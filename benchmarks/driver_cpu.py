@@ -30,7 +30,7 @@ def measure(rate_hz, seconds, warmup_s=2.0):
     """Return (driver CPU % of one core, messages received per second on pressure/p0)."""
     namespace = f'/bench{uuid.uuid4().hex[:8]}'
     board = subprocess.Popen(
-        [sys.executable, '-m', 'lateral_line_estimator.virtual_board', '--rate-hz',
+        [sys.executable, '-m', 'lateral_line_estimator.commands.virtual_stm32', '--rate-hz',
          str(rate_hz), '--lead-in-s', '1'], stdout=subprocess.PIPE, text=True)
     port = board.stdout.readline().strip()
     driver = subprocess.Popen(

@@ -20,8 +20,9 @@ import io
 import statistics
 import time
 
-from lateral_line_estimator.forest import ForestSet, PackedForest
+from lateral_line_estimator.estimation.forest import ForestSet, PackedForest
 from lateral_line_estimator.layout import STATE_SPECS, STATES
+from lateral_line_estimator.offline.sklearn_forest import pack_sklearn
 import numpy as np
 from sklearn.ensemble import RandomForestRegressor
 from threadpoolctl import threadpool_limits
@@ -99,7 +100,7 @@ def run_config(name, params, args):
             max_features=3, bootstrap=True, random_state=args.seed, n_jobs=args.n_jobs)
         model.fit(X, y)
         model.set_params(n_jobs=None)  # prediction is timed single-threaded
-        forest = PackedForest.from_sklearn(model)
+        forest = pack_sklearn(model)
         data = npz_bytes(forest)
         load_s = median_seconds(lambda: load_npz(data), 5)
         probe = X[rng.choice(len(X), args.parity_samples, replace=False)]

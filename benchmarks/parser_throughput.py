@@ -12,7 +12,7 @@ least 100,000 frames/s on clean binary streams (500 times the fastest board rate
 import argparse
 import time
 
-from lateral_line_estimator.protocol import encode, Frame, make_parser
+from lateral_line_estimator.driver.protocol import encode, Frame, make_parser
 import numpy as np
 
 

@@ -7,7 +7,7 @@ The whole stack's speed and memory: board bytes out -> estimate in, per frame.
     .venv/bin/python benchmarks/system.py --json results.json
 
 For each rate a fresh follower runs as processes, started the demo's way
-(``lateral_line_estimator.system``): virtual_stm32 on a pseudo-terminal ->
+(``lateral_line_estimator.offline.stack``): virtual_stm32 on a pseudo-terminal ->
 serial_driver -> estimator with config/params.yaml and the model bundle, and this
 process subscribes to the estimator's ``relative_pose``.
 
@@ -140,7 +140,7 @@ def growth_mb_per_h(times_s, rss):
 def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0):
     """Run one follower at ``rate_hz`` for ``seconds`` of measurement; return its figures."""
     from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
-    from lateral_line_estimator.system import FollowerStack
+    from lateral_line_estimator.offline.stack import FollowerStack
 
     namespace = f'/bench_{uuid.uuid4().hex[:8]}'
     poses = []
@@ -259,7 +259,7 @@ def goal_lines(results, soak):
 
 def build_parser():
     """Return the benchmark's argument parser."""
-    from lateral_line_estimator.nodes.estimator_node import default_models_dir
+    from lateral_line_estimator.paths import default_models_dir
 
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip(),
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -283,8 +283,8 @@ def build_parser():
 def main(argv=None):
     """Run the benchmark; return 0."""
     args = build_parser().parse_args(argv)
-    from lateral_line_estimator.bundle import load_bundle
-    from lateral_line_estimator.system import ros_environment
+    from lateral_line_estimator.estimation.bundle import load_bundle
+    from lateral_line_estimator.offline.stack import ros_environment
 
     bundle = load_bundle(args.models)
     os.environ.update({key: value for key, value in ros_environment(args.domain_id).items()

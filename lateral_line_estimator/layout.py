@@ -108,3 +108,23 @@ class RelativeState:
 
 
 NOMINAL = RelativeState()
+
+
+def state_from_assignments(items, base=NOMINAL):
+    """
+    Return ``base`` with the states of ``NAME=VALUE`` strings changed (SI units).
+
+    What the ``--state`` options of ``virtual_stm32`` and ``lateral-line record`` take;
+    a name not in ``STATES`` or a value that is not a number is a ``ValueError``.
+    """
+    changes = {}
+    for item in items:
+        name, sep, value = item.partition('=')
+        if not sep or name not in STATES:
+            raise ValueError(f'--state wants NAME=VALUE with NAME in {list(STATES)}, '
+                             f'got {item!r}')
+        try:
+            changes[name] = float(value)
+        except ValueError:
+            raise ValueError(f'--state {item!r}: {value!r} is not a number') from None
+    return base.replace(**changes)

@@ -24,10 +24,10 @@ Usage (docs/analysis.md, "Why d stays below 0.95")::
 import argparse
 from pathlib import Path
 
-from lateral_line_estimator.datasets import read_dataset
-from lateral_line_estimator.features import FeatureSpec
+from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.layout import SENSORS
-from lateral_line_estimator.training import dataset_features, dataset_rate_hz, state_values
+from lateral_line_estimator.offline.datasets import read_dataset
+from lateral_line_estimator.offline.samples import dataset_features, dataset_rate_hz, state_values
 import numpy as np
 from sklearn.discriminant_analysis import QuadraticDiscriminantAnalysis
 from sklearn.ensemble import ExtraTreesRegressor

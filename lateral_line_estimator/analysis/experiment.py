@@ -3,18 +3,19 @@ One regression problem of the analysis: a state, its true value per sample, the 
 
 A study experiment file (one state varied, the others nominal) gives one
 :class:`Experiment`; a joint-protocol file (all seven states vary at once) gives one per
-state, named ``joint:<state>``. Features, truth and recording groups come from the
-training module's own functions, so the analysis sees exactly what training sees, and
+state, named ``joint:<state>``. Features, truth, recording groups and folds come from
+``offline.samples``, so the analysis sees exactly what training sees, and
 the feature matrix of any sensor set and feature set comes from
 :meth:`Experiment.features` alone.
 """
 
 from dataclasses import dataclass
 
-from lateral_line_estimator.features import FeatureSpec
+from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.layout import STATE_SPECS
-from lateral_line_estimator.training import (dataset_features, dataset_rate_hz,
-                                             recording_groups, state_values)
+from lateral_line_estimator.offline.samples import (dataset_features, dataset_rate_hz,
+                                                    recording_folds, recording_groups,
+                                                    state_values)
 import numpy as np
 
 PROTOCOLS = ('study', 'joint')
@@ -84,26 +85,8 @@ class Experiment:
         return dataset_features(self.dataset, spec, dataset_rate_hz(self.dataset))
 
     def folds(self, n_splits=5):
-        """
-        Return the cross-validation fold (0..n_splits-1) of each sample, by recording.
-
-        Whole recordings are held out. In a study experiment the recordings of each
-        value, in id order, go to folds 0, 1, 2, ... in turn, so with five recordings per
-        value every fold holds out one recording of every value and no value is ever
-        unseen in training. Joint-protocol recordings go to the folds in id order.
-        """
-        if n_splits < 2:
-            raise ValueError(f'n_splits must be at least 2, got {n_splits}')
-        strata = self.levels if self.protocol == 'study' else np.zeros(self.n_samples)
-        groups = self.groups
-        folds = np.empty(self.n_samples, dtype=int)
-        for stratum in np.unique(strata):
-            rows = strata == stratum
-            folds[rows] = np.unique(groups[rows], return_inverse=True)[1] % n_splits
-        if len(np.unique(folds)) < 2:
-            raise ValueError(f'{self.name}: grouped cross-validation needs at least two '
-                             'recordings per value')
-        return folds
+        """Return the cross-validation fold of each sample (``samples.recording_folds``)."""
+        return recording_folds(self.dataset, self.state, n_splits)
 
 
 def experiments_from_dataset(dataset, source=''):

@@ -17,10 +17,9 @@ from lateral_line_estimator.analysis.methods import make_model
 from lateral_line_estimator.analysis.scoring import score
 from lateral_line_estimator.analysis.selection import DEFAULT_TOLERANCE, select_sensors
 from lateral_line_estimator.analysis.sensitivity import CRITERIA, rank_sensors, sensitivity
-from lateral_line_estimator.analysis.sweep import canonical, sensor_sets, sweep_task
-from lateral_line_estimator.analysis.sweep import SweepSettings
+from lateral_line_estimator.analysis.sweep import canonical, sensor_sets, sweep_task, SweepSettings
 from lateral_line_estimator.analysis.validation import holdout_validation
-from lateral_line_estimator.features import FeatureSpec
+from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.layout import SENSORS, STATE_SPECS
 import numpy as np
 from tqdm import tqdm

@@ -1,6 +1,6 @@
 """Metrics of the analysis: the package's shared metrics, with MAE per grid value."""
 
-from lateral_line_estimator.evaluation import mae_per_value, regression_metrics
+from lateral_line_estimator.offline.metrics import mae_per_value, regression_metrics
 import numpy as np
 
 

@@ -14,7 +14,8 @@ import math
 from pathlib import Path
 
 from lateral_line_estimator.analysis.sensitivity import CRITERIA
-from lateral_line_estimator.layout import SENSORS
+from lateral_line_estimator.estimation.features import FEATURE_SETS
+from lateral_line_estimator.layout import SENSORS, STATES
 
 DEFAULT_TOLERANCE = 0.01
 
@@ -115,3 +116,59 @@ def load_selection(analysis_json_path, feature_set='sample'):
                              f'set {feature_set!r}') from None
         selections[experiment['state']] = SensorSelection.from_dict(entry)
     return selections
+
+
+def _state_option(text, option):
+    """Split ``STATE=VALUE`` (or ``STATE:SET=VALUE``) into (STATE or STATE:SET, VALUE)."""
+    state, _, value = text.partition('=')
+    if state.partition(':')[0] not in STATES or not value:
+        raise ValueError(f'{option} takes STATE=VALUE with STATE in {STATES}, got {text!r}')
+    return state, value
+
+
+def sensor_selection(analysis_path, overrides, feature_sets):
+    """
+    Return ``{(state, feature set): (sensors, selection record)}``.
+
+    ``feature_sets`` is ``{state: candidate feature sets}``: the analysis
+    (``analysis_path``, or None) holds one selection per feature set. ``overrides`` are
+    ``--sensors`` texts (STATE=S1,S2,..., STATE=all or all); they apply to every
+    candidate of their state (``STATE:SET=...``: to that feature set's only) and win
+    over the analysis.
+    """
+    given = {}
+    for text in overrides:
+        if text == 'all':
+            states, sensors, only = list(feature_sets), SENSORS, None
+        else:
+            target, names = _state_option(text, '--sensors')
+            state, _, only = target.partition(':')
+            if only and only not in FEATURE_SETS:
+                raise ValueError(f'--sensors {text!r}: unknown feature set {only!r}; known: '
+                                 f'{list(FEATURE_SETS)}')
+            states = [state]
+            sensors = SENSORS if names == 'all' else tuple(name.strip()
+                                                           for name in names.split(','))
+        for state in states:
+            given.update(((state, feature_set), (sensors, {'source': 'given',
+                                                           'm_r': len(sensors)}))
+                         for feature_set in feature_sets.get(state, ())
+                         if only in (None, '', feature_set))
+    chosen = {}
+    # The analysis is read only for the feature sets some state still needs sensors for.
+    needed = sorted({feature_set for state, sets in feature_sets.items()
+                     for feature_set in sets if (state, feature_set) not in given})
+    if analysis_path is not None:
+        for feature_set in needed:
+            for state, selection in load_selection(analysis_path, feature_set).items():
+                if feature_set in feature_sets.get(state, ()):
+                    chosen[state, feature_set] = (tuple(selection.sensors), {
+                        'source': analysis_path.name, 'criterion': selection.criterion,
+                        'm_r': selection.m_r, 'rule': selection.rule})
+    chosen.update(given)
+    missing = sorted({state for state, sets in feature_sets.items() for feature_set in sets
+                      if (state, feature_set) not in chosen})
+    if missing:
+        raise ValueError(f'no sensors for {missing}: pass --analysis analysis.json (analysed '
+                         'with the feature sets asked for) or --sensors STATE=P0,PL1,...')
+    return chosen

@@ -14,10 +14,10 @@ import warnings
 
 from lateral_line_estimator.analysis.methods import make_model, METHODS
 from lateral_line_estimator.layout import SENSORS
+from lateral_line_estimator.offline.training import grouped_cv_predict
 import numpy as np
 from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
-from sklearn.model_selection import cross_val_predict, GroupKFold
 
 
 @dataclass(frozen=True)
@@ -36,17 +36,6 @@ class SweepSettings:
     svr_max_samples: int = 3000
     seed: int = 0
     methods: tuple = METHODS
-
-
-def grouped_cv_predict(model, X, y, groups, n_splits=5):
-    """
-    Return out-of-fold predictions (n,) of ``model``, holding out whole groups.
-
-    ``groups`` (n,) labels the samples that must stay together (a recording); the folds
-    are sklearn's ``GroupKFold(n_splits)``, so groups labelled 0..n_splits-1 (as from
-    :meth:`Experiment.folds`) are held out one label per fold.
-    """
-    return cross_val_predict(model, X, y, groups=groups, cv=GroupKFold(n_splits))
 
 
 def sensor_sets(rankings):

@@ -14,11 +14,11 @@ import time
 
 from lateral_line_estimator import __version__
 from lateral_line_estimator.analysis import (AnalysisSettings, experiments_from_dataset,
-                                             main_table, METHODS, run_analysis,
-                                             SweepSettings, write_report)
-from lateral_line_estimator.datasets import read_dataset
-from lateral_line_estimator.features import FEATURE_SETS
+                                             main_table, METHODS, run_analysis, SweepSettings,
+                                             write_report)
+from lateral_line_estimator.estimation.features import FEATURE_SETS
 from lateral_line_estimator.layout import STATE_SPECS, STATES
+from lateral_line_estimator.offline.datasets import read_dataset
 import psutil
 import sklearn
 

@@ -11,8 +11,8 @@ import json
 import os
 import sys
 
+from lateral_line_estimator.driver.protocol import FRAME_FORMATS, make_parser
 from lateral_line_estimator.layout import SENSORS
-from lateral_line_estimator.protocol import FRAME_FORMATS, make_parser
 
 CHUNK_BYTES = 1 << 16
 CSV_COLUMNS = ('seq', 'mcu_time_us', *(f'{name}_pa' for name in SENSORS),

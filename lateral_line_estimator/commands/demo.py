@@ -19,10 +19,11 @@ import tempfile
 import time
 import uuid
 
-from lateral_line_estimator.bundle import load_bundle
+from lateral_line_estimator.estimation.bundle import load_bundle
 from lateral_line_estimator.layout import STATE_SPECS, STATES
-from lateral_line_estimator.schedule import Schedule
-from lateral_line_estimator.system import default_params_file, FollowerStack, ros_environment
+from lateral_line_estimator.offline.stack import (default_params_file, FollowerStack,
+                                                  ros_environment)
+from lateral_line_estimator.sim.schedule import Schedule
 
 #: Seconds to wait for the nodes to come up (loading a big bundle takes a few).
 STARTUP_TIMEOUT_S = 60.0
@@ -49,7 +50,7 @@ def register(subparsers):
                              'shipped models/')
     parser.add_argument('--rate-hz', type=float, default=50.0, help='board frame rate, Hz')
     parser.add_argument('--schedule', type=Path, default=default_schedule_file(),
-                        help='flume session YAML (lateral_line_estimator/schedule.py)')
+                        help='flume session YAML (lateral_line_estimator/sim/schedule.py)')
     parser.add_argument('--params-file', type=Path, default=default_params_file(),
                         help='node parameters YAML')
     parser.add_argument('--seed', type=int, default=0, help='simulator seed')
@@ -168,7 +169,7 @@ def run(args):
     """Run the demo; return 0, or 1 if a child failed."""
     # Imported here: rclpy loads only for the demo, not for every lateral-line command.
     from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
-    from lateral_line_estimator.nodes.estimator_node import default_models_dir
+    from lateral_line_estimator.paths import default_models_dir
 
     bundle = load_bundle(args.models or default_models_dir())
     schedule = Schedule.from_yaml(args.schedule)

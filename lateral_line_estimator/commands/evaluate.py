@@ -10,10 +10,15 @@ import json
 from pathlib import Path
 import sys
 
-from lateral_line_estimator.bag_evaluation import add_bag_options, evaluate_bag_command
-from lateral_line_estimator.bundle import load_bundle
-from lateral_line_estimator.evaluation import check_same_pretreatment, evaluate_model
+from lateral_line_estimator.estimation.bundle import load_bundle
+from lateral_line_estimator.estimation.settings import read_params_file
 from lateral_line_estimator.layout import STATE_SPECS, STATES
+from lateral_line_estimator.offline.bag_evaluation import (evaluate_bag, json_safe,
+                                                           tare_frames_with_flow)
+from lateral_line_estimator.offline.datasets import read_dataset
+from lateral_line_estimator.offline.metrics import evaluate_model
+from lateral_line_estimator.offline.samples import check_same_pretreatment
+from lateral_line_estimator.paths import default_params_file
 
 
 def register(subparsers):
@@ -28,7 +33,7 @@ def register(subparsers):
                              'pretreatment.json)')
     source.add_argument('--bag', type=Path,
                         help='rosbag2 bag: run the online estimator over it (docs/bags.md)')
-    add_bag_options(parser)
+    _add_bag_options(parser)
     parser.add_argument('--states', nargs='+', choices=STATES, metavar='STATE',
                         help=f'states to evaluate (default: all the bundle has; {STATES})')
     parser.add_argument('--json', action='store_true',
@@ -36,9 +41,22 @@ def register(subparsers):
     parser.set_defaults(func=run)
 
 
+def _add_bag_options(parser):
+    """Add the options of ``lateral-line evaluate --bag`` besides ``--bag`` itself."""
+    parser.add_argument('--out', type=Path,
+                        help='with --bag: write estimates.csv, metrics.json and one '
+                             '<state>.png per state here (needed for a bag without truth)')
+    parser.add_argument('--params', type=Path,
+                        help='with --bag: YAML whose /**/estimator section sets the '
+                             "estimator's parameters (default: the package's "
+                             'config/params.yaml, as the launch file)')
+    parser.add_argument('--namespace',
+                        help="with --bag: namespace of the bag's sensor topics "
+                             '(default: found from the topic names)')
+
+
 def evaluate_directory(bundle, data_dir):
     """Return ``{state: metrics + 'file'}`` of every model with data in ``data_dir``."""
-    from lateral_line_estimator.datasets import read_dataset
     data_dir = Path(data_dir)
     joint = data_dir / 'joint.csv'
     cache = {}
@@ -71,6 +89,56 @@ def _print_table(results, out):
         print(f'{state:6} {metrics["file"]:12} {metrics["n"]:7d} {metrics["r2"]:7.3f} '
               f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3}  '
               f'[{spec.report_unit}] {per_value}', file=out)
+
+
+def _print_report(estimates, results, bundle, out):
+    counts = estimates.sync_counts
+    print(f'{estimates.bag} (namespace {estimates.namespace or "/"}): '
+          f'{len(estimates.stamp_ns)} frames ({counts.complete} complete, {counts.partial} '
+          f'partial, {counts.dropped} dropped)', file=out)
+    if bundle.simulated:
+        print('models trained on simulated data', file=out)
+    if not estimates.has_truth:
+        print('no ground truth in the bag: estimates only', file=out)
+        for state, flags in estimates.flags.items():
+            print(f'{state:6} {int((flags == 0).sum()):7d} valid estimates', file=out)
+        return
+    print(f'{"state":6} {"n":>7} {"R^2":>7} {"MAE":>10}  left out (lead-in, warm-up, '
+          'flagged, no truth)  MAE per true value', file=out)
+    for state, metrics in results.items():
+        spec = STATE_SPECS[state]
+        excluded = metrics['excluded']
+        per_value = ', '.join(f'{spec.to_report(value):g}: {spec.to_report(mae):.3g}'
+                              for value, mae in metrics['mae_per_value'])
+        print(f'{state:6} {metrics["n"]:7d} {metrics["r2"]:7.3f} '
+              f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3}  '
+              f'{excluded["lead_in"]}, {excluded["warm_up"]}, {excluded["flagged"]}, '
+              f'{excluded["no_truth"]}  [{spec.report_unit}] {per_value}', file=out)
+
+
+def evaluate_bag_command(bundle, args):
+    """
+    Run ``evaluate --bag``: estimate, report, and write the files of ``--out``.
+
+    Prints a table, or with ``--json`` one JSON object keyed by state (``mae``, ``r2``,
+    ``n`` in SI units, ``mae_per_value``, ``excluded``); returns the exit code.
+    """
+    settings = read_params_file(args.params or default_params_file()).with_states(args.states)
+    estimates, results = evaluate_bag(bundle, args.bag, settings, args.namespace, args.out)
+    disturbed = tare_frames_with_flow(estimates)
+    if disturbed:
+        print(f'warning: {disturbed} frames of the tare had the flow on (the still-water '
+              'lead-in is shorter than the tare): every estimate is biased; record a longer '
+              'lead-in', file=sys.stderr)
+    if args.json:
+        json.dump(json_safe(results), sys.stdout)
+        sys.stdout.write('\n')
+    else:
+        _print_report(estimates, results, bundle, sys.stdout)
+        if args.out is not None:
+            print(f'wrote {args.out}/estimates.csv, metrics.json and '
+                  f'{", ".join(f"{state}.png" for state in results)}')
+    return 0
 
 
 def run(args):

@@ -15,13 +15,12 @@ import math
 from pathlib import Path
 import sys
 
-from lateral_line_estimator.bagio import STORAGES
-from lateral_line_estimator.layout import STATE_SPECS, STATES
-from lateral_line_estimator.recording import (DEFAULT_START_TIME_NS, record_bag,
-                                              RecordSettings, truncated)
-from lateral_line_estimator.schedule import Schedule
+from lateral_line_estimator.layout import state_from_assignments, STATE_SPECS, STATES
+from lateral_line_estimator.offline.bag_recording import (DEFAULT_START_TIME_NS, record_bag,
+                                                          RecordSettings, truncated)
+from lateral_line_estimator.offline.bagio import STORAGES
 from lateral_line_estimator.sim import SimConfig
-from lateral_line_estimator.virtual_board import parse_state
+from lateral_line_estimator.sim.schedule import Schedule
 
 #: Flow-on seconds of a ``--state`` session when no ``--duration`` is given.
 DEFAULT_STATE_DURATION_S = 30.0
@@ -36,7 +35,7 @@ def register(subparsers):
                         help='bag directory to create (must not exist)')
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--schedule', type=Path,
-                        help='YAML schedule of held states (lateral_line_estimator.schedule)')
+                        help='YAML schedule of held states (lateral_line_estimator.sim.schedule)')
     source.add_argument('--sweep', choices=STATES, metavar='NAME',
                         help='step state NAME through its whole study grid, --step-s '
                              f'each value (NAME in {STATES})')
@@ -81,14 +80,14 @@ def session_schedule(args):
         if not args.step_s > 0:
             raise ValueError(f'--step-s must be positive, got {args.step_s}')
         sweep = Schedule.sweep(args.sweep, STATE_SPECS[args.sweep].grid, args.step_s,
-                               lead_in_s=args.lead_in_s, base=parse_state(args.state))
+                               lead_in_s=args.lead_in_s, base=state_from_assignments(args.state))
         return truncated(sweep, args.duration)
     duration = DEFAULT_STATE_DURATION_S if args.duration is None \
         else args.duration - args.lead_in_s
     if not duration > 0:
         raise ValueError(f'--duration {args.duration} s leaves no flow after the '
                          f'{args.lead_in_s} s lead-in')
-    return Schedule.steady(parse_state(args.state), duration, lead_in_s=args.lead_in_s)
+    return Schedule.steady(state_from_assignments(args.state), duration, lead_in_s=args.lead_in_s)
 
 
 def run(args):

@@ -9,9 +9,9 @@ import json
 from pathlib import Path
 
 from lateral_line_estimator import __version__
-from lateral_line_estimator.datasets import (JOINT_EXPERIMENT, read_metadata, write_joint,
-                                             write_metadata, write_study)
 from lateral_line_estimator.layout import IMU_COLUMNS, STATE_SPECS, STATES
+from lateral_line_estimator.offline.datasets import (JOINT_EXPERIMENT, read_metadata, write_joint,
+                                                     write_metadata, write_study)
 from lateral_line_estimator.sim.config import SimConfig
 from lateral_line_estimator.sim.study import (experiment_jobs, joint_jobs, simulate_table,
                                               StudyProtocol)

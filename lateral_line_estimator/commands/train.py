@@ -12,20 +12,15 @@ grouped-CV R^2 is shipped; the manifest records all candidates' figures.
 
 from pathlib import Path
 
-from lateral_line_estimator.bundle import write_bundle
-from lateral_line_estimator.features import DEFAULT_WINDOW_S, FEATURE_SETS, FeatureSpec
-from lateral_line_estimator.layout import SENSORS, STATES
-from lateral_line_estimator.training import (ALGORITHMS, best_state_model, dataset_info,
-                                             ForestSettings, pretreatment_of, state_file)
+from lateral_line_estimator.analysis.selection import sensor_selection
+from lateral_line_estimator.estimation.features import DEFAULT_WINDOW_S, FEATURE_SETS, FeatureSpec
+from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.offline.bundle_writer import write_bundle
+from lateral_line_estimator.offline.datasets import read_dataset
+from lateral_line_estimator.offline.samples import pretreatment_of
+from lateral_line_estimator.offline.training import (ALGORITHMS, best_state_model, dataset_info,
+                                                     ForestSettings, state_file)
 from tqdm import tqdm
-
-
-def _state_option(text, option):
-    """Split ``STATE=VALUE`` (or ``STATE:SET=VALUE``) into (STATE or STATE:SET, VALUE)."""
-    state, _, value = text.partition('=')
-    if state.partition(':')[0] not in STATES or not value:
-        raise ValueError(f'{option} takes STATE=VALUE with STATE in {STATES}, got {text!r}')
-    return state, value
 
 
 #: ``--features`` value that makes training try every feature set.
@@ -152,58 +147,8 @@ def register(subparsers):
     parser.set_defaults(func=run)
 
 
-def sensor_selection(analysis_path, overrides, feature_sets):
-    """
-    Return ``{(state, feature set): (sensors, selection record)}``.
-
-    ``feature_sets`` is ``{state: candidate feature sets}``: the analysis
-    (``analysis_path``, or None) holds one selection per feature set. ``overrides`` are
-    ``--sensors`` texts (STATE=S1,S2,..., STATE=all or all); they apply to every
-    candidate of their state (``STATE:SET=...``: to that feature set's only) and win
-    over the analysis.
-    """
-    given = {}
-    for text in overrides:
-        if text == 'all':
-            states, sensors, only = list(feature_sets), SENSORS, None
-        else:
-            target, names = _state_option(text, '--sensors')
-            state, _, only = target.partition(':')
-            if only and only not in FEATURE_SETS:
-                raise ValueError(f'--sensors {text!r}: unknown feature set {only!r}; known: '
-                                 f'{list(FEATURE_SETS)}')
-            states = [state]
-            sensors = SENSORS if names == 'all' else tuple(name.strip()
-                                                           for name in names.split(','))
-        for state in states:
-            given.update(((state, feature_set), (sensors, {'source': 'given',
-                                                           'm_r': len(sensors)}))
-                         for feature_set in feature_sets.get(state, ())
-                         if only in (None, '', feature_set))
-    chosen = {}
-    # The analysis is read only for the feature sets some state still needs sensors for.
-    needed = sorted({feature_set for state, sets in feature_sets.items()
-                     for feature_set in sets if (state, feature_set) not in given})
-    if analysis_path is not None:
-        from lateral_line_estimator.analysis import load_selection
-        for feature_set in needed:
-            for state, selection in load_selection(analysis_path, feature_set).items():
-                if feature_set in feature_sets.get(state, ()):
-                    chosen[state, feature_set] = (tuple(selection.sensors), {
-                        'source': analysis_path.name, 'criterion': selection.criterion,
-                        'm_r': selection.m_r, 'rule': selection.rule})
-    chosen.update(given)
-    missing = sorted({state for state, sets in feature_sets.items() for feature_set in sets
-                      if (state, feature_set) not in chosen})
-    if missing:
-        raise ValueError(f'no sensors for {missing}: pass --analysis analysis.json (analysed '
-                         'with the feature sets asked for) or --sensors STATE=P0,PL1,...')
-    return chosen
-
-
 def run(args):
     """Train the requested states and write the bundle."""
-    from lateral_line_estimator.datasets import read_dataset
     feature_sets = feature_sets_of(args.features, args.states)
     windows = windows_of(args.window_s, args.states)
     specs = {state: [(feature_set, window_s)

@@ -3,7 +3,7 @@ The ``bag_replay`` node: publish a bag's topics with their recorded timing (no r
 
 For machines without ``ros2 bag``: it reads a rosbag2 bag (MCAP or SQLite3, written by
 ``lateral-line record`` or by ``ros2 bag record`` on the robot, with or without ground
-truth) through :mod:`lateral_line_estimator.bagio` and publishes every message's
+truth) through :mod:`lateral_line_estimator.offline.bagio` and publishes every message's
 recorded CDR bytes, unchanged, in log order, each topic with its recorded type and the
 QoS its publishers offered (``bagio.playback_qos``). Topics recorded under the robot's
 namespace are published relative to this node's namespace, so
@@ -29,9 +29,9 @@ import sys
 import threading
 import time
 
-from lateral_line_estimator.bagio import (BagReader, IMU_TOPIC, normalise_namespace,
-                                          playback_qos, PRESSURE_TOPICS, sensor_namespaces)
 from lateral_line_estimator.nodes.run import run_node
+from lateral_line_estimator.offline.bagio import (BagReader, IMU_TOPIC, normalise_namespace,
+                                                  playback_qos, PRESSURE_TOPICS, sensor_namespaces)
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.duration import Duration

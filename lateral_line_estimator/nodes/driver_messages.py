@@ -1,5 +1,5 @@
 """
-Convert the driver's :class:`~lateral_line_estimator.readings.Readings` to ROS messages.
+Convert the driver's :class:`~lateral_line_estimator.driver.readings.Readings` to ROS messages.
 
 Only valid readings become messages: a withheld pressure publishes nothing for that
 frame, ``pressure/array`` goes out only when all nine are valid, and ``imu/data_raw``

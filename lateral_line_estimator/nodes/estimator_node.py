@@ -12,22 +12,23 @@ with every state invalid (flag ``NO_FRAMES``) every ``max_gap_s`` until they res
 """
 
 from collections import deque
-from pathlib import Path
 import statistics
 import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from lateral_line_estimator.bundle import BundleError, load_bundle
-from lateral_line_estimator.estimator import (AGGREGATIONS, OnlineEstimator,
-                                              options_from_parameters)
-from lateral_line_estimator.frame_sync import FrameSynchronizer
+from lateral_line_estimator.estimation.bundle import BundleError, load_bundle
+from lateral_line_estimator.estimation.estimator import OnlineEstimator
+from lateral_line_estimator.estimation.frame_sync import FrameSynchronizer
+from lateral_line_estimator.estimation.settings import (DEFAULTS, ESTIMATOR_PARAMETERS,
+                                                        EstimatorSettings)
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array
 from lateral_line_estimator.nodes.estimate_messages import (relative_pose_message,
                                                             relative_states_message)
 from lateral_line_estimator.nodes.run import run_node
+from lateral_line_estimator.paths import default_models_dir
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.node import Node
@@ -37,23 +38,12 @@ from sensor_msgs.msg import FluidPressure, Imu
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-PACKAGE = 'lateral_line_estimator'
 #: Update latencies kept for the diagnostics' median and maximum.
 LATENCY_HISTORY = 500
 #: Sensor-data QoS (best effort, volatile) with a 1 s queue at 50 Hz instead of 5
 #: messages: an executor stalled for 0.1 s (a loaded Pi) would otherwise lose frames.
 SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
-
-
-def default_models_dir():
-    """Return the installed share/<package>/models, or the source tree's models/ from a venv."""
-    from ament_index_python.packages import (get_package_share_directory,
-                                             PackageNotFoundError)
-    try:
-        return str(Path(get_package_share_directory(PACKAGE)) / 'models')
-    except (PackageNotFoundError, OSError):  # OSError: no AMENT_PREFIX_PATH at all
-        return str(Path(__file__).resolve().parents[2] / 'models')
 
 
 def stamp_ns(header):
@@ -66,17 +56,12 @@ class EstimatorNode(Node):
 
     def __init__(self, **node_options):
         super().__init__('estimator', **node_options)
-        value = self._declare_parameters()
-        if not value['publish_rate_hz'] >= 0:
-            raise ValueError(f"publish_rate_hz must be >= 0 Hz, got {value['publish_rate_hz']}")
-        if not value['diagnostics_period_s'] > 0:
-            raise ValueError('diagnostics_period_s must be > 0 s, got '
-                             f"{value['diagnostics_period_s']}")
-        models_dir = value['models_dir'] or default_models_dir()
-        self.bundle = load_bundle(models_dir, states=value['states'] or None)
-        self.estimator = OnlineEstimator(self.bundle, **options_from_parameters(value))
-        self.sync = FrameSynchronizer(value['sync_timeout_s'], value['sync_hold_frames'])
-        self.frame_id = value['frame_id']
+        settings = self._declare_parameters()
+        models_dir = settings.models_dir or default_models_dir()
+        self.bundle = load_bundle(models_dir, states=settings.states or None)
+        self.estimator = OnlineEstimator(self.bundle, **settings.estimator_options())
+        self.sync = FrameSynchronizer(**settings.sync_options())
+        self.frame_id = settings.frame_id
         self._latencies_s = deque(maxlen=LATENCY_HISTORY)
         self._latest = None
         self._last_flagged = {}
@@ -94,46 +79,25 @@ class EstimatorNode(Node):
         self.create_subscription(Imu, 'imu/data_raw', self._on_imu, SENSOR_QOS)
         self.create_service(Trigger, 'tare', self._on_tare)
         self.create_timer(self.sync.timeout_s / 2, self._on_sync_timer)
-        self.publish_rate_hz = value['publish_rate_hz']
+        self.publish_rate_hz = settings.publish_rate_hz
         if self.publish_rate_hz > 0:
             self.create_timer(1.0 / self.publish_rate_hz, self._on_publish_timer)
-        self.create_timer(value['diagnostics_period_s'], self._publish_diagnostics)
+        self.create_timer(settings.diagnostics_period_s, self._publish_diagnostics)
         self.get_logger().info(
             f'estimating {list(self.estimator.states)} with bundle {self.bundle.path}'
             f'{" (trained on simulated data)" if self.bundle.simulated else ""}; '
             f'taring over {self.estimator.settings.tare_samples} frames: keep the water still')
 
     def _declare_parameters(self):
-        """Declare every parameter once; return {name: value}."""
-        float_type, int_type = 'float (s, Hz as named)', 'integer'
-        declarations = (
-            ('models_dir', '', 'model bundle directory; empty: the installed models/'),
-            ('states', Parameter.Type.STRING_ARRAY,
-             'states to estimate (d, A, f, phi, alpha, beta, gamma); empty: all in the bundle'),
-            ('aggregation', 'median',
-             f'aggregation of the last aggregation_samples predictions: {list(AGGREGATIONS)}'),
-            ('aggregation_samples', 25, f'{int_type}: predictions aggregated (K)'),
-            ('publish_rate_hz', 0.0, f'{float_type}: estimate publish rate; 0: every frame'),
-            ('frame_id', 'base_link', 'frame of relative_pose: the follower body (REP-103)'),
-            ('tare_samples', 0,
-             f"{int_type}: still-water frames averaged by a tare; 0: the bundle's"),
-            ('hydrostatic_compensation', True,
-             'correct pressures for posture changes from the IMU gravity direction'),
-            ('smoothing_sigma_s', 0.0, f'{float_type}: Gaussian smoothing sigma; 0: the '
-             "bundle's (any other value must equal it: the forests were trained on it)"),
-            ('smoothing_width_sigmas', 3.0, 'window length in sigmas, checked as sigma'),
-            ('range_margin', 0.5,
-             "fraction of each feature's training span tolerated outside it"),
-            ('max_gap_s', 0.5,
-             f'{float_type}: a longer pause between frames restarts the feature windows'),
-            ('sync_timeout_s', 0.1, f"{float_type}: wait for a frame's missing messages"),
-            ('sync_hold_frames', 5,
-             f'{int_type}: frames a lost sensor is held before it counts as missing'),
-            ('diagnostics_period_s', 1.0, f'{float_type}: diagnostics publish period'),
-        )
-        return {name: self.declare_parameter(
-                    name, default, ParameterDescriptor(description=description)).value
-                for name, default, description in declarations}
+        """Declare every parameter of :data:`ESTIMATOR_PARAMETERS`; return the settings."""
+        values = {}
+        for name, description in ESTIMATOR_PARAMETERS:
+            default = getattr(DEFAULTS, name)
+            # An empty list carries no type: say that states is a list of strings.
+            value = Parameter.Type.STRING_ARRAY if name == 'states' else default
+            values[name] = self.declare_parameter(
+                name, value, ParameterDescriptor(description=description)).value
+        return EstimatorSettings.from_parameters(values)
 
     def _on_pressure(self, sensor, message):
         self._handle(self.sync.add_pressure(sensor, stamp_ns(message.header),

@@ -1,7 +1,7 @@
 """
 The ``serial_driver`` node: the STM32 board's frames as ROS topics.
 
-A thin wrapper around :class:`~lateral_line_estimator.serial_link.SerialLink`: it
+A thin wrapper around :class:`~lateral_line_estimator.driver.serial_link.SerialLink`: it
 declares the parameters, creates the publishers and publishes from the link's reader
 thread (never blocking the executor), and a timer publishes ``diagnostics``. Topics
 (relative, so a namespace per robot works): ``pressure/p0`` .. ``pressure/pr4``
@@ -14,12 +14,12 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from lateral_line_estimator.driver.readings import DEFAULT_PRESSURE_VARIANCE_PA2
+from lateral_line_estimator.driver.serial_link import LinkSettings, PORT_OPEN, SerialLink
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array
 from lateral_line_estimator.nodes.driver_messages import DriverMessages
 from lateral_line_estimator.nodes.run import run_node
-from lateral_line_estimator.readings import DEFAULT_PRESSURE_VARIANCE_PA2
-from lateral_line_estimator.serial_link import LinkSettings, PORT_OPEN, SerialLink
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.node import Node

@@ -13,9 +13,10 @@ so a file does not depend on the order of simulation nor on what else was simula
 from dataclasses import dataclass
 import zlib
 
+from lateral_line_estimator.estimation.pretreatment import (pretreat_recording,
+                                                            PretreatmentSettings,
+                                                            SmoothingSettings)
 from lateral_line_estimator.layout import NOMINAL, RelativeState, STATE_SPECS, STATES
-from lateral_line_estimator.pretreatment import (pretreat_recording, PretreatmentSettings,
-                                                 SmoothingSettings)
 from lateral_line_estimator.sim.config import SimConfig
 from lateral_line_estimator.sim.flume import FlumeSimulator, Recording
 import numpy as np

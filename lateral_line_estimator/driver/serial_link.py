@@ -1,0 +1,242 @@
+"""
+The serial driver's ROS-free core: port, reconnect, parser, readings, stamps, counters.
+
+:class:`SerialLink` owns the serial port (pyserial) and a reader thread. The thread
+reads whatever bytes arrive, feeds the frame parser, turns each frame into
+:class:`~lateral_line_estimator.driver.readings.Readings`, stamps it and hands
+``(readings, stamp_ns)`` to a callback, from the thread itself. A missing or vanished
+port is never fatal: the thread retries every ``reconnect_period_s`` and resumes when
+the port is back. :meth:`SerialLink.status` gives a consistent snapshot of everything
+the diagnostics report.
+"""
+
+from dataclasses import dataclass
+import os
+import select
+import threading
+import time
+
+from lateral_line_estimator.driver.protocol import FRAME_FORMATS, make_parser
+from lateral_line_estimator.driver.readings import (DEFAULT_PRESSURE_VARIANCE_PA2,
+                                                    readings_from_frame, StuckSensorDetector)
+from lateral_line_estimator.driver.timestamps import StampSmoother, TIMESTAMP_MODES
+from lateral_line_estimator.layout import SENSORS
+import numpy as np
+import serial
+
+PORT_OPEN = 'open'
+PORT_WAITING = 'waiting for port'
+PORT_CLOSED = 'closed'
+#: Most bytes taken by one read: 50 binary frames, far more than arrive between wake-ups.
+READ_BYTES = 4096
+
+
+@dataclass(frozen=True)
+class LinkSettings:
+    """
+    How the link reads its board.
+
+    ``port`` the serial device path; ``baud_rate`` in bit/s (ignored by pseudo-
+    terminals and USB CDC); ``frame_format`` 'binary' or 'csv'; ``reconnect_period_s``
+    the retry period (s) while the port is missing; ``read_timeout_s`` how long (s) one
+    read waits, which bounds how fast :meth:`SerialLink.stop` returns;
+    ``timestamp_mode`` 'smoothed' (receive time de-jittered with the MCU clock) or
+    'receive' (raw receive time); ``max_clock_drift_ppm`` the MCU drift the smoother
+    follows; ``pressure_variance_pa2`` nine variances (Pa^2); ``stuck_frames`` the
+    identical consecutive readings after which a sensor counts as stuck.
+    """
+
+    port: str
+    baud_rate: int = 921600
+    frame_format: str = 'binary'
+    reconnect_period_s: float = 1.0
+    read_timeout_s: float = 0.05
+    timestamp_mode: str = 'smoothed'
+    max_clock_drift_ppm: float = 100.0
+    pressure_variance_pa2: tuple = (DEFAULT_PRESSURE_VARIANCE_PA2,) * len(SENSORS)
+    stuck_frames: int = 25
+
+    def __post_init__(self):
+        if self.frame_format not in FRAME_FORMATS:
+            raise ValueError(f'frame_format must be one of {FRAME_FORMATS}, '
+                             f'got {self.frame_format!r}')
+        if self.timestamp_mode not in TIMESTAMP_MODES:
+            raise ValueError(f'timestamp_mode must be one of {TIMESTAMP_MODES}, '
+                             f'got {self.timestamp_mode!r}')
+        if not (self.reconnect_period_s > 0 and self.read_timeout_s > 0):
+            raise ValueError('reconnect_period_s and read_timeout_s must be positive')
+        variances = np.asarray(self.pressure_variance_pa2, dtype=float)
+        if variances.shape != (len(SENSORS),) or not (np.isfinite(variances).all()
+                                                      and (variances >= 0).all()):
+            raise ValueError(f'pressure_variance_pa2 needs {len(SENSORS)} finite values '
+                             f'>= 0, got {list(self.pressure_variance_pa2)}')
+
+
+class SerialLink:
+    """
+    Read frames from a serial port in a thread; call ``on_readings(readings, stamp_ns)``.
+
+    ``clock_ns`` returns the host time in ns that stamps are based on (the node passes
+    its ROS clock); ``log(level, text)`` with level 'info', 'warn' or 'error' reports
+    port events (once per change, not once per retry).
+    """
+
+    def __init__(self, settings, on_readings, clock_ns=time.time_ns, log=None):
+        self.settings = settings
+        self._on_readings = on_readings
+        self._clock_ns = clock_ns
+        self._log = log or (lambda level, text: None)
+        self._parser = make_parser(settings.frame_format)
+        self._stuck = StuckSensorDetector(settings.stuck_frames)
+        self._smoother = StampSmoother(settings.max_clock_drift_ppm)
+        self._variance = np.asarray(settings.pressure_variance_pa2, dtype=float)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = None
+        self._serial = None
+        self._state = PORT_CLOSED
+        self._port_error = ''
+        self._opened = 0
+        self._port_errors = 0
+        self._callback_errors = 0
+        self._last_stamp_ns = 0
+        self._last_frame_monotonic = None
+        self._withheld = {reason: np.zeros(len(SENSORS), dtype=np.int64)
+                          for reason in ('board_flagged', 'out_of_range', 'stuck')}
+        self._stuck_now = np.zeros(len(SENSORS), dtype=bool)
+        self._imu_invalid = 0
+
+    def start(self):
+        """Start the reader thread (it opens the port)."""
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name='serial_link', daemon=True)
+        self._thread.start()
+
+    def stop(self):
+        """Stop the reader thread and close the port; returns within a read timeout."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        self._close()
+        self._state = PORT_CLOSED
+
+    def status(self):
+        """Return a snapshot dict of port state, parser counters and withheld readings."""
+        with self._lock:
+            age = (None if self._last_frame_monotonic is None
+                   else time.monotonic() - self._last_frame_monotonic)
+            return {
+                'port': self.settings.port,
+                'port_state': self._state,
+                'port_error': self._port_error,
+                'reconnects': max(self._opened - 1, 0),
+                'port_errors': self._port_errors,
+                **self._parser.counters.as_dict(),
+                'last_frame_age_s': age,
+                'stamp_restarts': self._smoother.restarts,
+                'callback_errors': self._callback_errors,
+                'imu_invalid_frames': self._imu_invalid,
+                'stuck_now': tuple(name for name, stuck in zip(SENSORS, self._stuck_now)
+                                   if stuck),
+                **{f'withheld_{reason}': dict(zip(SENSORS, counts.tolist()))
+                   for reason, counts in self._withheld.items()},
+            }
+
+    def _run(self):
+        while not self._stop.is_set():
+            if self._serial is None and not self._open():
+                self._stop.wait(self.settings.reconnect_period_s)
+                continue
+            try:
+                data = self._read()
+            except (serial.SerialException, OSError) as error:
+                self._lost(error)
+                continue
+            if data:
+                receive_ns = self._clock_ns()
+                with self._lock:
+                    frames = self._parser.feed(data)
+                for frame in frames:
+                    self._deliver(frame, receive_ns)
+
+    def _read(self):
+        """
+        Return the bytes available now, waiting up to the read timeout for the first.
+
+        One select and one read per wake-up take whatever has arrived, where pyserial's
+        ``read`` would need a call for the first byte and another for the rest.
+        """
+        descriptor = self._serial.fileno()
+        ready, _, _ = select.select([descriptor], [], [], self.settings.read_timeout_s)
+        if not ready:
+            return b''
+        data = os.read(descriptor, READ_BYTES)
+        if not data:
+            raise serial.SerialException('device reports readiness to read but returned no '
+                                         'data (device disconnected?)')
+        return data
+
+    def _open(self):
+        try:
+            port = serial.Serial(self.settings.port, self.settings.baud_rate,
+                                 timeout=self.settings.read_timeout_s)
+            # Bytes queued before we listened are stale: their receive time says nothing.
+            port.reset_input_buffer()
+        except (serial.SerialException, OSError, ValueError) as error:
+            if self._state != PORT_WAITING:
+                self._log('warn', f'serial port {self.settings.port} unavailable ({error}); '
+                                  f'retrying every {self.settings.reconnect_period_s} s')
+            with self._lock:
+                self._state, self._port_error = PORT_WAITING, str(error)
+            return False
+        with self._lock:
+            self._serial = port
+            self._parser.reset()
+            self._stuck.reset()
+            self._stuck_now[:] = False
+            self._smoother.reset()
+            self._state, self._port_error = PORT_OPEN, ''
+            self._opened += 1
+        self._log('info', f'serial port {self.settings.port} open '
+                          f'({self.settings.frame_format} frames)')
+        return True
+
+    def _lost(self, error):
+        self._log('error', f'serial port {self.settings.port} lost ({error}); '
+                           f'retrying every {self.settings.reconnect_period_s} s')
+        self._close()
+        with self._lock:
+            self._port_errors += 1
+            self._state, self._port_error = PORT_WAITING, str(error)
+
+    def _close(self):
+        if self._serial is not None:
+            try:
+                self._serial.close()
+            except (serial.SerialException, OSError):
+                pass  # the device is gone already; nothing is left to release
+            self._serial = None
+
+    def _deliver(self, frame, receive_ns):
+        with self._lock:
+            readings = readings_from_frame(frame, self._variance, self._stuck)
+            for reason, counts in self._withheld.items():
+                counts += getattr(readings, reason)
+            self._stuck_now = readings.stuck
+            self._imu_invalid += not readings.imu_valid
+            self._last_frame_monotonic = time.monotonic()
+            if self.settings.timestamp_mode == 'smoothed':
+                stamp_ns = self._smoother.stamp(receive_ns, frame.mcu_time_us)
+            else:
+                # Frames of one read share a receive time; stamps must still be unique.
+                stamp_ns = max(receive_ns, self._last_stamp_ns + 1)
+            self._last_stamp_ns = stamp_ns
+        try:
+            self._on_readings(readings, stamp_ns)
+        except Exception as error:  # noqa: B902 - a consumer bug must not kill the reader
+            with self._lock:
+                self._callback_errors += 1
+                first = self._callback_errors == 1
+            if first:
+                self._log('error', f'frame callback failed: {error!r}')

@@ -1,0 +1,137 @@
+"""
+The estimator's settings: one dataclass, one parameter table, one set of defaults.
+
+The ``estimator`` node declares its ROS parameters from :data:`ESTIMATOR_PARAMETERS`
+with the defaults of :class:`EstimatorSettings`; ``lateral-line evaluate --bag`` and
+the demo read the same parameters from a params YAML (:func:`read_params_file`) into
+the same dataclass, and a test checks that ``config/params.yaml`` repeats these
+defaults. ``OnlineEstimator`` and ``FrameSynchronizer`` take their keyword defaults from
+:data:`DEFAULTS`, so no default is written twice.
+"""
+
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+from lateral_line_estimator.estimation.pretreatment import SmoothingSettings
+import yaml
+
+#: Aggregations of the per-sample predictions over the last K samples.
+AGGREGATIONS = ('none', 'median', 'mean')
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """
+    Every parameter of the estimator node (SI units; the unit is in the name).
+
+    ``tare_samples`` 0 and ``smoothing_sigma_s`` 0 mean the bundle's; empty
+    ``states`` means every state of the bundle and empty ``models_dir`` the shipped
+    bundle. :data:`ESTIMATOR_PARAMETERS` describes each field.
+    """
+
+    models_dir: str = ''
+    states: tuple = ()
+    aggregation: str = 'median'
+    aggregation_samples: int = 25
+    publish_rate_hz: float = 0.0
+    frame_id: str = 'base_link'
+    tare_samples: int = 0
+    hydrostatic_compensation: bool = True
+    smoothing_sigma_s: float = 0.0
+    smoothing_width_sigmas: float = 3.0
+    range_margin: float = 0.5
+    max_gap_s: float = 0.5
+    sync_timeout_s: float = 0.1
+    sync_hold_frames: int = 5
+    diagnostics_period_s: float = 1.0
+
+    def __post_init__(self):
+        # A ROS string-array parameter declared without a value reads as None.
+        object.__setattr__(self, 'states', tuple(self.states or ()))
+        if not self.publish_rate_hz >= 0:
+            raise ValueError(f'publish_rate_hz must be >= 0 Hz, got {self.publish_rate_hz}')
+        if not self.diagnostics_period_s > 0:
+            raise ValueError(f'diagnostics_period_s must be > 0 s, got '
+                             f'{self.diagnostics_period_s}')
+
+    @classmethod
+    def from_parameters(cls, parameters):
+        """
+        Return the settings of ``{parameter name: value}``; absent names keep defaults.
+
+        An unknown name is a ``ValueError`` naming it, so a typo in a params file is
+        not silently ignored.
+        """
+        known = {item.name for item in fields(cls)}
+        unknown = sorted(set(parameters) - known)
+        if unknown:
+            raise ValueError(f'unknown estimator parameter(s) {unknown}; known: '
+                             f'{sorted(known)}')
+        return cls(**parameters)
+
+    def with_states(self, states):
+        """Return a copy estimating ``states`` (empty: all of the bundle's)."""
+        return replace(self, states=tuple(states or ()))
+
+    def estimator_options(self):
+        """Return the :class:`OnlineEstimator` keyword arguments these settings give."""
+        options = {'aggregation': self.aggregation,
+                   'aggregation_samples': self.aggregation_samples,
+                   'hydrostatic_compensation': self.hydrostatic_compensation,
+                   'range_margin': self.range_margin, 'max_gap_s': self.max_gap_s}
+        if self.states:
+            options['states'] = self.states
+        if self.tare_samples:
+            options['tare_samples'] = int(self.tare_samples)
+        if self.smoothing_sigma_s > 0:
+            options['smoothing'] = SmoothingSettings(self.smoothing_sigma_s,
+                                                     self.smoothing_width_sigmas)
+        return options
+
+    def sync_options(self):
+        """Return the :class:`FrameSynchronizer` keyword arguments these settings give."""
+        return {'timeout_s': self.sync_timeout_s, 'hold_frames': self.sync_hold_frames}
+
+
+#: The settings every default comes from.
+DEFAULTS = EstimatorSettings()
+
+#: (name, description) of every estimator node parameter, in declaration order; the
+#: defaults are :data:`DEFAULTS`' fields of the same name.
+ESTIMATOR_PARAMETERS = (
+    ('models_dir', 'model bundle directory; empty: the installed models/'),
+    ('states', 'states to estimate (d, A, f, phi, alpha, beta, gamma); empty: all in the '
+               'bundle'),
+    ('aggregation', f'aggregation of the last aggregation_samples predictions: '
+                    f'{list(AGGREGATIONS)}'),
+    ('aggregation_samples', 'integer: predictions aggregated (K)'),
+    ('publish_rate_hz', 'float (Hz): estimate publish rate; 0: every frame'),
+    ('frame_id', 'frame of relative_pose: the follower body (REP-103)'),
+    ('tare_samples', "integer: still-water frames averaged by a tare; 0: the bundle's"),
+    ('hydrostatic_compensation',
+     'correct pressures for posture changes from the IMU gravity direction'),
+    ('smoothing_sigma_s', "float (s): Gaussian smoothing sigma; 0: the bundle's (any other "
+                          'value must equal it: the forests were trained on it)'),
+    ('smoothing_width_sigmas', 'window length in sigmas, checked as sigma'),
+    ('range_margin', "fraction of each feature's training span tolerated outside it"),
+    ('max_gap_s', 'float (s): a longer pause between frames restarts the feature windows'),
+    ('sync_timeout_s', "float (s): wait for a frame's missing messages"),
+    ('sync_hold_frames', 'integer: frames a lost sensor is held before it counts as missing'),
+    ('diagnostics_period_s', 'float (s): diagnostics publish period'),
+)
+
+#: The section of a params YAML that holds the estimator's parameters.
+PARAMS_SECTION = '/**/estimator'
+
+
+def read_params_file(path):
+    """
+    Return the :class:`EstimatorSettings` of a params YAML's ``/**/estimator`` section.
+
+    That is the file the launch file passes to the node (``paths.default_params_file``);
+    a missing section gives the defaults.
+    """
+    with open(Path(path), encoding='utf-8') as stream:
+        data = yaml.safe_load(stream) or {}
+    section = data.get(PARAMS_SECTION, data.get('estimator', {})) or {}
+    return EstimatorSettings.from_parameters(dict(section.get('ros__parameters', {}) or {}))

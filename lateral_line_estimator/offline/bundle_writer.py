@@ -1,0 +1,91 @@
+"""
+Writing a model bundle: the forests trained offline, as the robot's ``load_bundle`` reads them.
+
+``estimation.bundle`` defines the format and loads it on the robot; writing belongs to
+training, which records the software versions (scikit-learn among them) it ran with.
+"""
+
+import datetime
+import io
+import json
+from pathlib import Path
+import platform
+
+from lateral_line_estimator import __version__
+from lateral_line_estimator.estimation.bundle import (FOREST_PREFIX, FORMAT_NAME, FORMAT_VERSION,
+                                                      MANIFEST_NAME, sha256_hex)
+from lateral_line_estimator.layout import STATES
+import numpy as np
+import sklearn
+
+
+def _software_versions():
+    return {'lateral_line_estimator': __version__, 'scikit-learn': sklearn.__version__,
+            'numpy': np.__version__, 'python': platform.python_version()}
+
+
+def _state_entry(model, file_name, digest):
+    return {
+        'file': file_name,
+        'sha256': digest,
+        'unit': model.unit,
+        'description': model.description,
+        'features': model.features.to_dict(),
+        'feature_names': list(model.features.names),
+        'assumptions': list(model.features.assumptions),
+        'feature_min': [float(v) for v in model.feature_min],
+        'feature_max': [float(v) for v in model.feature_max],
+        'state_min': float(model.state_min),
+        'state_max': float(model.state_max),
+        'forest': {'n_trees': int(model.forest.n_trees), 'n_nodes': int(model.forest.n_nodes),
+                   'max_depth': int(model.forest.max_depth),
+                   'n_features': int(model.forest.n_features)},
+        'hyperparameters': model.hyperparameters,
+        'selection': model.selection,
+        'metrics': model.metrics,
+        'dataset': model.dataset,
+    }
+
+
+def write_bundle(path, models, pretreatment, dataset_info):
+    """
+    Write ``models`` ({state: StateModel}) as a bundle in directory ``path``.
+
+    ``pretreatment`` is the bundle's :class:`PretreatmentSettings`; ``dataset_info`` a
+    JSON-able dict describing the training data, with a boolean ``simulated``. Returns
+    the manifest written.
+    """
+    if not isinstance(dataset_info.get('simulated'), bool):
+        raise ValueError("dataset_info needs a boolean 'simulated'")
+    unknown = sorted(set(models) - set(STATES))
+    if unknown:
+        raise ValueError(f'unknown state(s) {unknown}; known: {list(STATES)}')
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    states = {}
+    for state in STATES:
+        if state not in models:
+            continue
+        model = models[state]
+        arrays = model.forest.to_arrays(prefix=FOREST_PREFIX)
+        arrays['feature_min'] = np.asarray(model.feature_min, dtype=float)
+        arrays['feature_max'] = np.asarray(model.feature_max, dtype=float)
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **arrays)
+        data = buffer.getvalue()
+        file_name = f'{state}.npz'
+        (path / file_name).write_bytes(data)
+        states[state] = _state_entry(model, file_name, sha256_hex(data))
+    manifest = {
+        'format': FORMAT_NAME,
+        'format_version': FORMAT_VERSION,
+        'created_utc': datetime.datetime.now(datetime.timezone.utc).isoformat(
+            timespec='seconds'),
+        'simulated': dataset_info['simulated'],
+        'software': _software_versions(),
+        'pretreatment': pretreatment.to_dict(),
+        'dataset': dataset_info,
+        'states': states,
+    }
+    (path / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + '\n')
+    return manifest

@@ -1,0 +1,128 @@
+"""``lateral-line simulate``: row counts, exact columns, groups, metadata, determinism."""
+
+import json
+
+from lateral_line_estimator.cli import build_parser, main
+from lateral_line_estimator.layout import IMU_COLUMNS, STATE_SPECS, STATES, STUDY_COLUMNS
+from lateral_line_estimator.offline.datasets import read_dataset
+import numpy as np
+import pytest
+
+SMALL = ['--samples', '12', '--lead-in-s', '1', '--warmup-s', '3']
+
+
+def simulate(out, *options):
+    return main(['simulate', '--out', str(out), *SMALL, *options])
+
+
+def test_one_experiment_rows_columns_and_groups(tmp_path):
+    assert simulate(tmp_path, '--experiment', 'd', '--recordings', '2') == 0
+    path = tmp_path / 'd.csv'
+    assert path.read_text().splitlines()[0] == ','.join(STUDY_COLUMNS)
+    dataset = read_dataset(path)
+    grid = STATE_SPECS['d'].grid
+    assert len(dataset) == len(grid) * 2 * 12
+    assert sorted(set(dataset.values)) == list(grid), 'values read back exactly'
+    assert sorted(set(dataset.recording)) == list(range(len(grid) * 2))
+    for recording in set(dataset.recording):
+        rows = dataset.recording == recording
+        assert len(set(dataset.values[rows])) == 1, 'a recording holds one value'
+        assert dataset.sample[rows].tolist() == list(range(12))
+    # HPVs are flow pressure: the tare removed atmosphere and hydrostatics.
+    assert np.abs(dataset.hpv).max() < 60
+    assert 15 < dataset.hpv[:, 0].mean() < 25, 'the nose sees stagnation plus the wake'
+    two = [dataset.hpv[dataset.recording == r] for r in (0, 1)]
+    assert not np.allclose(two[0], two[1]), 'recordings of one value differ'
+
+    metadata = json.loads((tmp_path / 'pretreatment.json').read_text())
+    assert metadata['simulated'] is True
+    assert metadata['experiments'] == {'d': {'file': 'd.csv', 'rows': len(dataset),
+                                             'recordings': 14}}
+    assert metadata['smoothing'] == {'sigma_s': 0.04, 'width_sigmas': 3.0}
+    assert metadata['tare_samples'] == 50 and metadata['warmup_samples_dropped'] == 150
+    assert metadata['nominal']['A'] == pytest.approx(STATE_SPECS['A'].nominal)
+    assert dataset.metadata == metadata
+
+
+def test_all_writes_seven_files_identical_to_single_runs(tmp_path):
+    assert simulate(tmp_path / 'all', '--experiment', 'all', '--recordings', '1') == 0
+    counts = {name: len(read_dataset(tmp_path / 'all' / f'{name}.csv')) for name in STATES}
+    assert counts == {name: len(STATE_SPECS[name].grid) * 12 for name in STATES}
+    assert simulate(tmp_path / 'one', '--experiment', 'phi', '--recordings', '1') == 0
+    assert (tmp_path / 'one' / 'phi.csv').read_text() == \
+        (tmp_path / 'all' / 'phi.csv').read_text()
+    metadata = json.loads((tmp_path / 'all' / 'pretreatment.json').read_text())
+    assert set(metadata['experiments']) == set(STATES)
+
+
+def test_imu_columns_and_seed(tmp_path):
+    assert simulate(tmp_path / 'a', '--experiment', 'gamma', '--recordings', '1', '--imu') == 0
+    path = tmp_path / 'a' / 'gamma.csv'
+    assert path.read_text().splitlines()[0] == ','.join(STUDY_COLUMNS + IMU_COLUMNS)
+    dataset = read_dataset(path)
+    gamma = dataset.values
+    # The accelerometer's y over z gives the roll of each recording.
+    roll = np.arctan2(dataset.imu[:, 1], dataset.imu[:, 2])
+    assert roll == pytest.approx(gamma, abs=0.01)
+    assert simulate(tmp_path / 'b', '--experiment', 'gamma', '--recordings', '1',
+                    '--seed', '1') == 0
+    other = read_dataset(tmp_path / 'b' / 'gamma.csv')
+    assert not np.allclose(other.hpv, dataset.hpv)
+
+
+def test_joint_draws_every_state_inside_its_grid(tmp_path):
+    assert simulate(tmp_path, '--experiment', 'joint', '--joint-recordings', '4') == 0
+    dataset = read_dataset(tmp_path / 'joint.csv')
+    assert len(dataset) == 4 * 12
+    assert dataset.values.shape == (48, 7)
+    for column, name in enumerate(STATES):
+        grid = STATE_SPECS[name].grid
+        assert np.all(dataset.values[:, column] >= min(grid))
+        assert np.all(dataset.values[:, column] <= max(grid))
+    per_recording = [dataset.values[dataset.recording == r] for r in range(4)]
+    assert all(np.ptp(rows, axis=0).max() == 0 for rows in per_recording)
+    assert len({tuple(rows[0]) for rows in per_recording}) == 4
+
+
+def test_config_override_and_conflicting_directory(tmp_path, capsys):
+    config = tmp_path / 'fast.yaml'
+    config.write_text('flow_speed_mps: 0.25\n')
+    assert simulate(tmp_path / 'fast', '--experiment', 'A', '--recordings', '1',
+                    '--config', str(config)) == 0
+    assert simulate(tmp_path / 'slow', '--experiment', 'A', '--recordings', '1') == 0
+    fast = read_dataset(tmp_path / 'fast' / 'A.csv')
+    slow = read_dataset(tmp_path / 'slow' / 'A.csv')
+    still_nose = (fast.values == 0.0)
+    # Stagnation pressure rho U^2 / 2: 31.2 Pa at 0.25 m/s, 15.3 Pa at 0.175 m/s.
+    assert fast.hpv[still_nose, 0].mean() == pytest.approx(31.2, abs=1.5)
+    assert slow.hpv[still_nose, 0].mean() == pytest.approx(15.3, abs=1.5)
+    assert fast.metadata['simulator']['flow_speed_mps'] == 0.25
+
+    assert simulate(tmp_path / 'slow', '--experiment', 'f', '--recordings', '1') == 0
+    assert set(read_dataset(tmp_path / 'slow' / 'f.csv').metadata['experiments']) == {'A', 'f'}
+    capsys.readouterr()
+    assert simulate(tmp_path / 'slow', '--experiment', 'd', '--recordings', '1',
+                    '--seed', '3') == 1
+    assert 'seed' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('options, message', [
+    (['--experiment', 'joint', '--joint-recordings', '0'], 'joint-recordings'),
+    (['--experiment', 'd', '--recordings', '0'], 'recordings'),
+    (['--experiment', 'd', '--warmup-s', '0.02'], 'smoothing window'),
+])
+def test_bad_options_fail_with_a_message(tmp_path, capsys, options, message):
+    assert simulate(tmp_path, *options) == 1
+    assert message in capsys.readouterr().err
+    assert not list(tmp_path.glob('*.csv'))
+
+
+def test_help_explains_every_option_with_units():
+    parser = build_parser()
+    subparsers = next(action for action in parser._actions if action.dest == 'command')
+    text = subparsers.choices['simulate'].format_help()
+    for option in ('--experiment', '--out', '--seed', '--recordings', '--samples', '--rate-hz',
+                   '--config', '--imu', '--joint-recordings', '--lead-in-s', '--warmup-s'):
+        assert option in text
+    for unit in ('Hz', 'in s', 'm/s^2', 'rad/s'):
+        assert unit in text

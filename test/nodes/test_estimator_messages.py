@@ -1,0 +1,98 @@
+"""EstimateSet -> relative_states and relative_pose, exactly per DESIGN.md."""
+
+import math
+
+from lateral_line_estimator.estimation.estimator import Estimate, EstimateFlag, EstimateSet
+from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.nodes.estimate_messages import (decode_relative_states,
+                                                            relative_pose_message,
+                                                            relative_states_message,
+                                                            UNOBSERVED_VARIANCE)
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+STAMP_NS = 12 * 1_000_000_000 + 345_678_901
+
+
+def estimate_set(**estimates):
+    return EstimateSet(STAMP_NS, estimates)
+
+
+def test_relative_states_carries_values_then_stds_in_fixed_order_with_labels():
+    message = relative_states_message(estimate_set(
+        alpha=Estimate(0.3, 0.02), d=Estimate(-0.01, 0.004), f=Estimate(0.8, 0.05)))
+    assert [dim.size for dim in message.layout.dim] == [2, 7]
+    assert message.layout.dim[0].label == 'value,std'
+    assert message.layout.dim[1].label == 'd[m],A[rad],f[Hz],phi[rad],alpha[rad],beta[rad],' \
+                                          'gamma[rad]'
+    data = np.array(message.data)
+    assert len(data) == 14
+    assert data[STATES.index('d')] == -0.01 and data[7 + STATES.index('d')] == 0.004
+    assert data[STATES.index('alpha')] == 0.3 and data[7 + STATES.index('alpha')] == 0.02
+    assert data[STATES.index('f')] == 0.8
+    values, stds = decode_relative_states(message)
+    assert values['alpha'] == 0.3 and stds['f'] == 0.05
+    # States without a model: NaN value and NaN std, the one marker DESIGN allows.
+    for state in ('A', 'phi', 'beta', 'gamma'):
+        assert math.isnan(values[state]) and math.isnan(stds[state])
+
+
+@pytest.mark.parametrize('flag', [EstimateFlag.NOT_TARED, EstimateFlag.TARING,
+                                  EstimateFlag.WARMING_UP, EstimateFlag.SENSOR_MISSING,
+                                  EstimateFlag.OUT_OF_RANGE])
+def test_an_invalid_estimate_is_never_published_as_a_number(flag):
+    flagged = estimate_set(beta=Estimate(0.1, 0.01, flag), d=Estimate(0.02, 0.003))
+    values, stds = decode_relative_states(relative_states_message(flagged))
+    assert math.isnan(values['beta']) and math.isnan(stds['beta'])
+    assert values['d'] == 0.02
+    pose = relative_pose_message(flagged, 'base_link')
+    covariance = np.array(pose.pose.covariance).reshape(6, 6)
+    assert covariance[4, 4] == UNOBSERVED_VARIANCE
+    assert covariance[2, 2] == pytest.approx(0.003 ** 2)
+    assert np.isfinite(covariance).all()
+
+
+def test_relative_pose_has_d_on_z_and_the_euler_quaternion_and_the_variances():
+    alpha, beta, gamma = 0.5, -0.2, 0.3
+    pose = relative_pose_message(estimate_set(
+        d=Estimate(0.03, 0.005), alpha=Estimate(alpha, 0.04), beta=Estimate(beta, 0.02),
+        gamma=Estimate(gamma, 0.03), f=Estimate(0.8, 0.1)), 'follower/base_link')
+    assert pose.header.frame_id == 'follower/base_link'
+    assert (pose.header.stamp.sec, pose.header.stamp.nanosec) == (12, 345_678_901)
+    position = pose.pose.pose.position
+    assert (position.x, position.y, position.z) == (0.0, 0.0, 0.03)
+    q = pose.pose.pose.orientation
+    matrix = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+
+    def rz(a):
+        return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
+    def ry(a):
+        return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+    def rx(a):
+        return np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+
+    np.testing.assert_allclose(matrix, rz(alpha) @ ry(beta) @ rx(gamma), atol=1e-12)
+    covariance = np.array(pose.pose.covariance).reshape(6, 6)
+    expected = np.diag([UNOBSERVED_VARIANCE, UNOBSERVED_VARIANCE, 0.005 ** 2, 0.03 ** 2,
+                        0.02 ** 2, 0.04 ** 2])
+    np.testing.assert_allclose(covariance, expected, rtol=1e-12)
+
+
+def test_a_pose_without_any_valid_state_is_identity_with_all_axes_unobserved():
+    pose = relative_pose_message(estimate_set(
+        alpha=Estimate(math.nan, math.nan, EstimateFlag.NOT_TARED)), 'base_link')
+    q = pose.pose.pose.orientation
+    assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0)
+    assert pose.pose.pose.position.z == 0.0
+    np.testing.assert_array_equal(np.array(pose.pose.covariance).reshape(6, 6),
+                                  UNOBSERVED_VARIANCE * np.eye(6))
+
+
+def test_decoding_refuses_another_layout():
+    message = relative_states_message(estimate_set())
+    message.layout.dim[1].label = 'something else'
+    with pytest.raises(ValueError, match='not a relative_states message'):
+        decode_relative_states(message)

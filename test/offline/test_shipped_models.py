@@ -1,0 +1,110 @@
+"""The shipped bundles in models/: load, checksums match, accuracy as their manifests claim."""
+
+import hashlib
+import json
+from pathlib import Path
+
+from lateral_line_estimator import cli
+from lateral_line_estimator.estimation.bundle import load_bundle
+from lateral_line_estimator.layout import STATES
+import pytest
+
+MODELS = Path(__file__).resolve().parents[2] / 'models'
+
+
+def evaluated_on_fresh_data(models_dir, data_dir, capsys, *simulate_options):
+    """Simulate fresh data into ``data_dir`` and return ``evaluate --json``'s report."""
+    assert cli.main(['simulate', '--imu', '--out', str(data_dir), '--seed', '2027',
+                     *simulate_options]) == 0
+    capsys.readouterr()
+    assert cli.main(['evaluate', '--models', str(models_dir), '--data', str(data_dir),
+                     '--json']) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def assert_near_the_grouped_cv(bundle, report, mae_factor):
+    """Every state's R^2 within 0.1 of its grouped CV, its MAE within ``mae_factor`` of it."""
+    assert set(report) == set(STATES)
+    for state, metrics in report.items():
+        claimed = bundle.models[state].metrics['grouped_cv']
+        assert metrics['r2'] > claimed['r2'] - 0.1, state
+        assert metrics['mae'] < mae_factor * claimed['mae'] + 1e-3, state
+
+
+@pytest.fixture(scope='module')
+def bundle():
+    return load_bundle(MODELS)
+
+
+@pytest.fixture(scope='module')
+def joint_bundle():
+    return load_bundle(MODELS / 'joint')
+
+
+def test_all_seven_states_load_and_are_labelled_simulated(bundle):
+    assert tuple(bundle.models) == STATES
+    assert bundle.simulated is True
+    assert bundle.manifest['dataset']['pretreatment_json']['simulated'] is True
+
+
+def test_checksums_and_size_budget():
+    manifests = list(MODELS.rglob('manifest.json'))
+    assert {path.parent for path in manifests} == {MODELS, MODELS / 'joint',
+                                                   MODELS / 'pressure_only'}
+    for manifest_path in manifests:
+        manifest = json.loads(manifest_path.read_text())
+        for state, entry in manifest['states'].items():
+            data = (manifest_path.parent / entry['file']).read_bytes()
+            assert hashlib.sha256(data).hexdigest() == entry['sha256'], (manifest_path, state)
+    total = sum(path.stat().st_size for path in MODELS.rglob('*') if path.is_file())
+    assert total < 25e6
+
+
+def test_roll_and_pitch_models_state_their_assumption_and_have_pressure_only_twins(bundle):
+    for state in ('beta', 'gamma'):
+        entry = bundle.manifest['states'][state]
+        if bundle.models[state].features.uses_imu:
+            assert 'leader stays level' in entry['assumptions'][0]
+    pressure_only = load_bundle(MODELS / 'pressure_only')
+    assert tuple(pressure_only.models) == ('beta', 'gamma')
+    assert pressure_only.pretreatment == bundle.pretreatment
+    for state, model in pressure_only.models.items():
+        assert not model.features.uses_imu, state
+        assert pressure_only.manifest['states'][state]['assumptions'] == []
+
+
+@pytest.mark.slow
+def test_accuracy_on_fresh_simulated_data_matches_the_manifest(bundle, tmp_path, capsys):
+    """
+    The study's five new recordings per grid value, another seed: near the grouped CV.
+
+    Fewer recordings do not test the claim: with one per value, d's R^2 over its seven
+    recordings ranged from 0.76 to 0.98 between three seeds, for the same models.
+    """
+    report = evaluated_on_fresh_data(MODELS, tmp_path, capsys, '--experiment', 'all',
+                                     '--recordings', '5', '--samples', '250')
+    assert_near_the_grouped_cv(bundle, report, mae_factor=2.0)
+
+
+def test_joint_bundle_is_trained_on_states_varying_together(bundle, joint_bundle):
+    assert tuple(joint_bundle.models) == STATES and joint_bundle.simulated is True
+    # Same pretreatment: the estimator's parameters serve either bundle unchanged.
+    assert joint_bundle.pretreatment == bundle.pretreatment
+    for state, model in joint_bundle.models.items():
+        assert model.dataset['file'] == 'joint.csv', state
+        assert model.dataset['recordings'] >= 1000, state
+
+
+@pytest.mark.slow
+def test_joint_bundle_accuracy_on_fresh_joint_data_matches_its_manifest(
+        joint_bundle, tmp_path, capsys):
+    """200 new joint recordings (another seed): near the bundle's grouped CV on joint.csv."""
+    report = evaluated_on_fresh_data(MODELS / 'joint', tmp_path, capsys, '--experiment',
+                                     'joint', '--joint-recordings', '200')
+    assert_near_the_grouped_cv(joint_bundle, report, mae_factor=1.5)
+    # Where the states vary together the study bundle fails and the joint one does not.
+    assert cli.main(['evaluate', '--models', str(MODELS), '--data', str(tmp_path),
+                     '--json', '--states', 'A', 'f']) == 0
+    study_report = json.loads(capsys.readouterr().out)
+    for state in ('A', 'f'):
+        assert study_report[state]['r2'] < 0.0 < 0.5 < report[state]['r2'], state

@@ -1,0 +1,148 @@
+"""A private ROS graph for node tests: rclpy context, executor thread, collectors."""
+
+import threading
+import time
+import uuid
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from lateral_line_estimator.layout import SENSOR_TOPICS
+from lateral_line_estimator.nodes.diagnostics import values_of
+from lateral_line_estimator.nodes.estimator_node import EstimatorNode
+from lateral_line_estimator.nodes.serial_driver import SerialDriverNode
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+import rclpy.time
+from sensor_msgs.msg import FluidPressure, Imu
+from std_msgs.msg import Float64MultiArray
+
+
+#: Best effort like the driver's sensor QoS, with room for a whole test run.
+SUBSCRIBER_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+class Collector:
+    """A subscriber node on the driver's topics that keeps everything it receives."""
+
+    def __init__(self, node):
+        self.node = node
+        self.pressure = {leaf: [] for leaf in SENSOR_TOPICS}
+        self.arrays, self.imu, self.diagnostics = [], [], []
+        self.subscriptions = [
+            node.create_subscription(FluidPressure, f'pressure/{leaf}',
+                                     self.pressure[leaf].append, SUBSCRIBER_QOS)
+            for leaf in SENSOR_TOPICS]
+        self.subscriptions.append(node.create_subscription(
+            Float64MultiArray, 'pressure/array', self.arrays.append, SUBSCRIBER_QOS))
+        self.subscriptions.append(node.create_subscription(
+            Imu, 'imu/data_raw', self.imu.append, SUBSCRIBER_QOS))
+        node.create_subscription(DiagnosticArray, 'diagnostics', self.diagnostics.append, 10)
+
+    def matched(self):
+        """Return True once every data subscription sees a publisher."""
+        return all(sub.get_publisher_count() > 0 for sub in self.subscriptions)
+
+    def link_values(self):
+        """Return the latest 'serial link' diagnostic values, or {}."""
+        for array in reversed(self.diagnostics):
+            for status in array.status:
+                if status.name.endswith('serial link'):
+                    return values_of(status)
+        return {}
+
+    def sensor_status(self):
+        """Return the latest 'pressure sensors' DiagnosticStatus, or None."""
+        for array in reversed(self.diagnostics):
+            for status in array.status:
+                if status.name.endswith('pressure sensors'):
+                    return status
+        return None
+
+
+class RosGraph:
+    """A private rclpy context with an executor spinning in a thread."""
+
+    def __init__(self):
+        self.namespace = f'/t{uuid.uuid4().hex[:12]}'
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes = []
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: B902 - the context went down while spinning
+                if self.context.ok():
+                    raise
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def collector(self):
+        return Collector(self.add(rclpy.create_node(
+            'collector', namespace=self.namespace, context=self.context)))
+
+    def driver(self, **parameters):
+        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+        return self.add(SerialDriverNode(namespace=self.namespace, context=self.context,
+                                         parameter_overrides=overrides))
+
+    def close(self):
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        rclpy.shutdown(context=self.context)
+        self._thread.join(timeout=5)
+
+
+def wait_for(condition, timeout_s=10.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def connected(driver, collector):
+    return driver.link.status()['port_state'] == 'open' and collector.matched() and all(
+        publisher.get_subscription_count() > 0 for publisher in driver._pressure_publishers)
+
+
+class EstimateCollector:
+    """Subscribes to the estimator's outputs and keeps them with their arrival time."""
+
+    def __init__(self, node):
+        self.states, self.poses, self.diagnostics = [], [], []
+        node.create_subscription(Float64MultiArray, 'relative_states',
+                                 lambda m: self.states.append((time.monotonic(), m)), 1000)
+        node.create_subscription(PoseWithCovarianceStamped, 'relative_pose',
+                                 self.poses.append, 1000)
+        node.create_subscription(DiagnosticArray, 'diagnostics', self.diagnostics.append, 10)
+
+    def estimator_values(self):
+        for array in reversed(self.diagnostics):
+            for status in array.status:
+                if status.name.endswith('estimator'):
+                    return values_of(status)
+        return {}
+
+
+def start_estimator(graph, bundle_dir, **parameters):
+    overrides = [Parameter(name, value=value)
+                 for name, value in {'models_dir': str(bundle_dir), 'diagnostics_period_s': 0.2,
+                                     **parameters}.items()]
+    return graph.add(EstimatorNode(namespace=graph.namespace, context=graph.context,
+                                   parameter_overrides=overrides))
+
+
+def side_node(graph, name):
+    return graph.add(rclpy.create_node(name, namespace=graph.namespace, context=graph.context))
