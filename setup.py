@@ -23,6 +23,8 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    # The flume study's measured sensitivities, read by analysis.fidelity.
+    package_data={PACKAGE: ['analysis/study_sensitivity.json']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
