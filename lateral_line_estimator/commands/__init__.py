@@ -1,1 +1,1 @@
-"""Subcommands of ``lateral-line``, one module each (see ``lateral_line_estimator.cli``)."""
+"""The command lines: the subcommands of ``lateral-line`` (``cli``) and ``virtual_stm32``."""
