@@ -6,6 +6,7 @@ Metrics are in the state's SI unit (m, rad, Hz): ``mae`` the mean absolute error
 the MAE of the samples at each true value (the study's per-value check).
 """
 
+from lateral_line_estimator.layout import IMU_COLUMNS
 from lateral_line_estimator.offline.samples import dataset_features, state_values
 import numpy as np
 from sklearn.metrics import mean_absolute_error, r2_score
@@ -55,8 +56,13 @@ def evaluate_model(model, dataset, rate_hz, state=None):
     ``dataset`` is a study experiment file or a joint file (``datasets.read_dataset``)
     holding smoothed HPVs; features are formed recording by recording exactly as in
     training, and warm-up rows are left out. MAE per value only for a study file
-    (``Dataset.swept``).
+    (``Dataset.swept``). A model on IMU features and a dataset without IMU columns
+    is a ``ValueError`` naming the missing columns.
     """
+    if model.features.uses_imu and dataset.imu is None:
+        raise ValueError(f'{dataset.path}: the model of {state or model.state} uses IMU features '
+                         f'({model.features.label}) but the dataset has no IMU columns '
+                         f'({", ".join(IMU_COLUMNS)})')
     features = dataset_features(dataset, model.features, rate_hz)
     keep = np.isfinite(features).all(axis=1)
     truth = state_values(dataset, state or model.state)[keep]
