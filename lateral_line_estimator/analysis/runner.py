@@ -118,7 +118,7 @@ def _run_tasks(tasks, n_jobs, progress, description):
     outputs = Parallel(n_jobs=n_jobs, return_as='generator_unordered')(
         delayed(keyed)(key, tasks[key][1], tasks[key][2]) for key in order)
     return dict(tqdm(outputs, total=len(order), desc=description, unit='fit',
-                     disable=not progress))
+                     disable=None if progress else True))
 
 
 def _describe(experiment):
@@ -137,7 +137,7 @@ def run_analysis(experiments, settings=AnalysisSettings(), n_jobs=1, progress=Tr
     Analyse ``experiments`` (a list of :class:`Experiment`); return an AnalysisResult.
 
     ``n_jobs`` is joblib's worker count (-1: all cores); ``progress`` shows tqdm bars on
-    standard error. Metrics are in SI units.
+    standard error when it is a terminal. Metrics are in SI units.
     """
     names = [experiment.name for experiment in experiments]
     if len(set(names)) != len(names):

@@ -117,7 +117,7 @@ def run(args):
     metadata = _merge_metadata(args.out, _metadata(protocol, config, args.imu), {})
     files = {}
     with tqdm(total=sum(len(jobs) for jobs in plan.values()), unit='recording',
-              desc='simulate') as bar:
+              desc='simulate', disable=None) as bar:
         for name, jobs in plan.items():
             table = simulate_table(jobs, protocol, config, progress=bar.update)
             path = args.out / f'{name}.csv'

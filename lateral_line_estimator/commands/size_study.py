@@ -87,7 +87,7 @@ def run(args):
     args.out.mkdir(parents=True, exist_ok=True)
     curves = {}
     total = len(args.states) * len(args.limits) * (max(args.trees) // CHUNK_TREES)
-    with tqdm(total=total, desc='size study', unit='chunk') as bar:
+    with tqdm(total=total, desc='size study', unit='chunk', disable=None) as bar:
         for state, (spec, forest) in specs.items():
             dataset = read_dataset(state_file(args.data, state))
             features, values, folds = training_rows(dataset, state, spec, args.cv_splits)

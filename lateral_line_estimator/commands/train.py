@@ -165,7 +165,7 @@ def run(args):
     models = {}
     pretreatment = metadata = None
     joint = read_dataset(args.data / 'joint.csv') if args.protocol == 'joint' else None
-    for state in tqdm(args.states, desc='train', unit='state'):
+    for state in tqdm(args.states, desc='train', unit='state', disable=None):
         dataset = joint if joint is not None else read_dataset(state_file(args.data, state))
         path = dataset.path
         if pretreatment is None:
