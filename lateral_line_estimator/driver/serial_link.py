@@ -29,6 +29,13 @@ PORT_WAITING = 'waiting for port'
 PORT_CLOSED = 'closed'
 #: Most bytes taken by one read: 50 binary frames, far more than arrive between wake-ups.
 READ_BYTES = 4096
+#: Inclusive bounds of the numeric settings (the node's parameter ranges are these):
+#: baud rates up to the 12 Mbit/s of fast USB-serial bridges, a drift far beyond any
+#: crystal's, a retry period from 10 ms to an hour, and a stuck run of 2 frames or more.
+BAUD_RATE_BOUNDS = (50, 12_000_000)
+CLOCK_DRIFT_PPM_BOUNDS = (0.0, 10_000.0)
+RECONNECT_PERIOD_S_BOUNDS = (0.01, 3600.0)
+STUCK_FRAMES_BOUNDS = (2, 100_000)
 
 
 @dataclass(frozen=True)
@@ -57,6 +64,18 @@ class LinkSettings:
     stuck_frames: int = 25
 
     def __post_init__(self):
+        for name, (low, high) in (('baud_rate', BAUD_RATE_BOUNDS),
+                                  ('max_clock_drift_ppm', CLOCK_DRIFT_PPM_BOUNDS),
+                                  ('reconnect_period_s', RECONNECT_PERIOD_S_BOUNDS),
+                                  ('stuck_frames', STUCK_FRAMES_BOUNDS)):
+            value = getattr(self, name)
+            integer = isinstance(low, int)
+            if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
+                raise ValueError(f'{name} must be {"an integer" if integer else "a number"}, '
+                                 f'got {value!r}')
+            # Written so that NaN fails too.
+            if not low <= value <= high:
+                raise ValueError(f'{name} must be from {low} to {high}, got {value!r}')
         if self.frame_format not in FRAME_FORMATS:
             raise ValueError(f'frame_format must be one of {FRAME_FORMATS}, '
                              f'got {self.frame_format!r}')

@@ -11,12 +11,89 @@ defaults. ``OnlineEstimator`` and ``FrameSynchronizer`` take their keyword defau
 
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from typing import NamedTuple, Optional
 
 from lateral_line_estimator.estimation.pretreatment import SmoothingSettings
 import yaml
 
 #: Aggregations of the per-sample predictions over the last K samples.
 AGGREGATIONS = ('none', 'median', 'mean')
+
+
+class ParameterInfo(NamedTuple):
+    """
+    One estimator parameter: name, description, inclusive ``bounds`` and when it applies.
+
+    ``bounds`` is ``(lowest, highest)`` (ints for an integer, floats for a float
+    parameter) or None; ``runtime`` True means a change on a running node takes effect
+    at once, False that the node reads it once at start (its ROS parameter is read-only).
+    """
+
+    name: str
+    description: str
+    bounds: Optional[tuple] = None
+    runtime: bool = False
+
+
+#: Every estimator node parameter, in declaration order; the defaults are
+#: :data:`DEFAULTS`' fields of the same name. The node's descriptors (ranges, read-only)
+#: and :class:`EstimatorSettings`' checks both come from here.
+ESTIMATOR_PARAMETERS = (
+    ParameterInfo('models_dir', 'model bundle directory; empty: the installed models/'),
+    ParameterInfo('states', 'states to estimate (d, A, f, phi, alpha, beta, gamma); empty: '
+                            'all in the bundle'),
+    ParameterInfo('aggregation', f'aggregation of the last aggregation_samples predictions: '
+                                 f'{list(AGGREGATIONS)}'),
+    ParameterInfo('aggregation_samples', 'integer: predictions aggregated (K)', (1, 1000)),
+    ParameterInfo('publish_rate_hz', 'float (Hz): estimate publish rate; 0: every frame',
+                  (0.0, 1000.0)),
+    ParameterInfo('frame_id', 'frame of relative_pose: the follower body (REP-103)',
+                  runtime=True),
+    ParameterInfo('tare_samples', "integer: still-water frames averaged by a tare; 0: the "
+                                  "bundle's", (0, 100_000)),
+    ParameterInfo('hydrostatic_compensation',
+                  'correct pressures for posture changes from the IMU gravity direction'),
+    ParameterInfo('smoothing_sigma_s', "float (s): Gaussian smoothing sigma; 0: the bundle's "
+                                       '(any other value must equal it: the forests were '
+                                       'trained on it)', (0.0, 10.0)),
+    ParameterInfo('smoothing_width_sigmas', 'window length in sigmas, checked as sigma',
+                  (0.5, 10.0)),
+    ParameterInfo('range_margin', "fraction of each feature's training span tolerated "
+                                  'outside it', (0.0, 10.0)),
+    ParameterInfo('max_gap_s', 'float (s): a longer pause between frames restarts the feature '
+                               'windows', (0.01, 60.0)),
+    ParameterInfo('sync_timeout_s', "float (s): wait for a frame's missing messages",
+                  (0.001, 10.0)),
+    ParameterInfo('sync_hold_frames', 'integer: frames a lost sensor is held before it counts '
+                                      'as missing', (0, 1000)),
+    ParameterInfo('diagnostics_period_s', 'float (s): diagnostics publish period',
+                  (0.01, 3600.0), runtime=True),
+)
+
+_BOUNDS = {item.name: item.bounds for item in ESTIMATOR_PARAMETERS if item.bounds}
+_KIND_NAMES = {str: 'a string', tuple: 'a list of strings', int: 'an integer',
+               float: 'a number', bool: 'true or false'}
+
+
+def check_value(name, value, kind):
+    """
+    Raise a ``ValueError`` naming ``name`` unless ``value`` is a ``kind`` within its bounds.
+
+    An integer passes as a float; a boolean passes only as a boolean (``"no"`` is not
+    false, and ``True`` is not 1).
+    """
+    if kind is float:
+        valid = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif kind is int:
+        valid = isinstance(value, int) and not isinstance(value, bool)
+    else:
+        valid = isinstance(value, kind)
+    if not valid:
+        raise ValueError(f'{name} must be {_KIND_NAMES[kind]}, got {value!r}')
+    bounds = _BOUNDS.get(name)
+    # Written so that NaN fails too.
+    if bounds is not None and not bounds[0] <= value <= bounds[1]:
+        raise ValueError(f'{name} must be from {bounds[0]} to {bounds[1]}, got {value!r}')
 
 
 @dataclass(frozen=True)
@@ -48,11 +125,11 @@ class EstimatorSettings:
     def __post_init__(self):
         # A ROS string-array parameter declared without a value reads as None.
         object.__setattr__(self, 'states', tuple(self.states or ()))
-        if not self.publish_rate_hz >= 0:
-            raise ValueError(f'publish_rate_hz must be >= 0 Hz, got {self.publish_rate_hz}')
-        if not self.diagnostics_period_s > 0:
-            raise ValueError(f'diagnostics_period_s must be > 0 s, got '
-                             f'{self.diagnostics_period_s}')
+        for item in fields(self):
+            check_value(item.name, getattr(self, item.name), item.type)
+        if self.aggregation not in AGGREGATIONS:
+            raise ValueError(f'aggregation must be one of {list(AGGREGATIONS)}, got '
+                             f'{self.aggregation!r}')
 
     @classmethod
     def from_parameters(cls, parameters):
@@ -95,30 +172,6 @@ class EstimatorSettings:
 
 #: The settings every default comes from.
 DEFAULTS = EstimatorSettings()
-
-#: (name, description) of every estimator node parameter, in declaration order; the
-#: defaults are :data:`DEFAULTS`' fields of the same name.
-ESTIMATOR_PARAMETERS = (
-    ('models_dir', 'model bundle directory; empty: the installed models/'),
-    ('states', 'states to estimate (d, A, f, phi, alpha, beta, gamma); empty: all in the '
-               'bundle'),
-    ('aggregation', f'aggregation of the last aggregation_samples predictions: '
-                    f'{list(AGGREGATIONS)}'),
-    ('aggregation_samples', 'integer: predictions aggregated (K)'),
-    ('publish_rate_hz', 'float (Hz): estimate publish rate; 0: every frame'),
-    ('frame_id', 'frame of relative_pose: the follower body (REP-103)'),
-    ('tare_samples', "integer: still-water frames averaged by a tare; 0: the bundle's"),
-    ('hydrostatic_compensation',
-     'correct pressures for posture changes from the IMU gravity direction'),
-    ('smoothing_sigma_s', "float (s): Gaussian smoothing sigma; 0: the bundle's (any other "
-                          'value must equal it: the forests were trained on it)'),
-    ('smoothing_width_sigmas', 'window length in sigmas, checked as sigma'),
-    ('range_margin', "fraction of each feature's training span tolerated outside it"),
-    ('max_gap_s', 'float (s): a longer pause between frames restarts the feature windows'),
-    ('sync_timeout_s', "float (s): wait for a frame's missing messages"),
-    ('sync_hold_frames', 'integer: frames a lost sensor is held before it counts as missing'),
-    ('diagnostics_period_s', 'float (s): diagnostics publish period'),
-)
 
 #: The section of a params YAML that holds the estimator's parameters.
 PARAMS_SECTION = '/**/estimator'

@@ -29,14 +29,13 @@ import sys
 import threading
 import time
 
+from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node
 from lateral_line_estimator.offline.bagio import (BagReader, IMU_TOPIC, normalise_namespace,
                                                   playback_qos, PRESSURE_TOPICS, sensor_namespaces)
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
 
@@ -44,16 +43,20 @@ SENSOR_TOPICS = frozenset([*PRESSURE_TOPICS.values(), IMU_TOPIC])
 #: How long (s) the end of a replay waits for reliable subscribers to acknowledge.
 ACK_TIMEOUT_S = 5.0
 
-#: (name, default, description) of every parameter; config/params.yaml holds the defaults.
+#: Every parameter (read once, at start, hence read-only); config/params.yaml holds the
+#: defaults.
 PARAMETERS = (
-    ('bag', '', 'rosbag2 bag directory or file to replay (required)'),
-    ('rate', 1.0, 'playback speed factor on the recorded timing; 0: as fast as possible'),
-    ('loop', False, 'start again at the end of the bag'),
-    ('topics', [], 'topics to publish (relative to the recorded namespace, or absolute); '
-                   'empty: all'),
-    ('namespace', '', "namespace the bag's sensor topics were recorded under; '': found "
-                      "from the topic names; '/': the root"),
-    ('start_delay_s', 1.0, 'wait (s) before the first message, for subscribers to match'),
+    NodeParameter('bag', '', 'rosbag2 bag directory or file to replay (required)'),
+    NodeParameter('rate', 1.0, 'playback speed factor on the recorded timing; 0: as fast as '
+                               'possible', (0.0, 1000.0)),
+    NodeParameter('loop', False, 'start again at the end of the bag'),
+    NodeParameter('topics', [],
+                  'topics to publish (relative to the recorded namespace, or absolute); '
+                  'empty: all'),
+    NodeParameter('namespace', '', "namespace the bag's sensor topics were recorded under; "
+                                   "'': found from the topic names; '/': the root"),
+    NodeParameter('start_delay_s', 1.0, 'wait (s) before the first message, for subscribers '
+                                        'to match', (0.0, 3600.0)),
 )
 
 
@@ -83,11 +86,10 @@ class BagReplayNode(Node):
 
     def __init__(self, **node_options):
         super().__init__('bag_replay', **node_options)
-        value = self._declare_parameters()
+        value = declare_parameters(self, PARAMETERS)
+        value['topics'] = list(value['topics'] or [])
         if not value['bag']:
             raise ValueError('parameter bag (the bag to replay) is required')
-        if not value['rate'] >= 0:
-            raise ValueError(f'rate must be >= 0 (0: as fast as possible), got {value["rate"]}')
         self.bag_path = value['bag']
         self.rate = float(value['rate'])
         self.loop = bool(value['loop'])
@@ -100,17 +102,6 @@ class BagReplayNode(Node):
         self._stop = threading.Event()
         self._thread = None
         self._replay_publishers = self._create_publishers(value['namespace'], value['topics'])
-
-    def _declare_parameters(self):
-        """Declare every parameter once (read once, at start); return {name: value}."""
-        values = {}
-        for name, default, description in PARAMETERS:
-            # An empty list says nothing of its element type: declare the type instead.
-            values[name] = self.declare_parameter(
-                name, Parameter.Type.STRING_ARRAY if default == [] else default,
-                ParameterDescriptor(description=description, read_only=True)).value
-        values['topics'] = list(values['topics'] or [])
-        return values
 
     def _create_publishers(self, namespace, wanted):
         """Return {absolute recorded name: (publisher)} for the topics to replay."""

@@ -8,6 +8,10 @@ values are turned into strings (floats with 6 significant digits).
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+#: Where diagnostics go: the absolute topic diagnostic_aggregator and rqt_robot_monitor
+#: read, whatever the node's namespace; status names carry the node's full name.
+DIAGNOSTICS_TOPIC = '/diagnostics'
+
 LEVELS = {
     'OK': DiagnosticStatus.OK,
     'WARN': DiagnosticStatus.WARN,

@@ -1,7 +1,17 @@
 """
 Convert the estimator's :class:`EstimateSet` to the ROS messages of DESIGN.md.
 
-``relative_states`` (std_msgs/Float64MultiArray): 14 values, the seven states in the
+``relative_estimates`` (sensor_msgs/PointCloud2 used as one stamped record of typed,
+named fields; docs/controllers.md says why): header stamp = the frame's stamp,
+frame id = the node's ``frame_id``; one point (width 1, height 1, little-endian) with,
+for each state of :data:`STATES` in order, the fields ``<state>`` (float64, SI value),
+``<state>_std`` (float64, same unit) and ``<state>_flags`` (uint32: the
+:class:`EstimateFlag` bits, 0 = valid, :data:`NOT_ESTIMATED` when the bundle has no model
+for the state). A state that is not valid reads value 0 and std :data:`INVALID_STD`, so
+no NaN or inf reaches the topic; its flags say why.
+
+``relative_states`` (std_msgs/Float64MultiArray, deprecated: kept for one release
+next to ``relative_estimates``): 14 values, the seven states in the
 fixed order d, A, f, phi, alpha, beta, gamma (SI: m, rad, Hz, rad, rad, rad, rad), then
 their seven standard deviations in the same units. NaN is the one marker of "no number":
 a state without a model in the bundle, or whose current estimate is not valid (not
@@ -18,15 +28,41 @@ valid estimate (that axis then reads 0 in the pose). The pose never carries NaN 
 """
 
 import math
+import struct
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lateral_line_estimator.layout import RELATIVE_STATES_LABELS, STATES
 import numpy as np
 from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 #: Variance (m^2 or rad^2) that marks an axis of ``relative_pose`` as unobserved.
 UNOBSERVED_VARIANCE = 1e6
+#: Standard deviation a state that is not valid carries in ``relative_estimates``.
+INVALID_STD = math.sqrt(UNOBSERVED_VARIANCE)
+#: ``<state>_flags`` bit of a state the bundle has no model for (or not selected by the
+#: ``states`` parameter); the lower bits are :class:`EstimateFlag`'s.
+NOT_ESTIMATED = 1 << 31
+
+#: One state's part of the ``relative_estimates`` point: value, std (float64), flags (uint32).
+_STATE_LAYOUT = (('', PointField.FLOAT64, 'd'), ('_std', PointField.FLOAT64, 'd'),
+                 ('_flags', PointField.UINT32, 'I'))
+_RECORD = struct.Struct('<' + ''.join(code for _, _, code in _STATE_LAYOUT) * len(STATES))
+
+
+def _estimate_fields():
+    fields, offset = [], 0
+    for state in STATES:
+        for suffix, datatype, code in _STATE_LAYOUT:
+            fields.append(PointField(name=state + suffix, offset=offset, datatype=datatype,
+                                     count=1))
+            offset += struct.calcsize(code)
+    return fields
+
+
+#: The PointField list of ``relative_estimates``, in data order.
+ESTIMATE_FIELDS = _estimate_fields()
 
 #: Labels of the two ``relative_states`` layout dimensions.
 QUANTITY_LABEL, STATES_LABEL = RELATIVE_STATES_LABELS
@@ -92,3 +128,45 @@ def relative_pose_message(estimate_set, frame_id):
             variances[axis] = min(published[state][1] ** 2, UNOBSERVED_VARIANCE)
     message.pose.covariance = np.diag(variances).ravel().tolist()
     return message
+
+
+def relative_estimates_message(estimate_set, frame_id):
+    """Return the ``relative_estimates`` PointCloud2 record of an EstimateSet."""
+    published = _published(estimate_set)
+    record = []
+    for state in STATES:
+        estimate = estimate_set.estimates.get(state)
+        if state in published:
+            value, std = published[state]
+            flags = 0
+        else:
+            value, std = 0.0, INVALID_STD
+            flags = NOT_ESTIMATED if estimate is None else estimate.flags.value or NOT_ESTIMATED
+        record += (float(value), float(std), flags)
+    message = PointCloud2(height=1, width=1, fields=ESTIMATE_FIELDS, is_bigendian=False,
+                          point_step=_RECORD.size, row_step=_RECORD.size, is_dense=True)
+    stamp_to_time(estimate_set.stamp_ns, message.header.stamp)
+    message.header.frame_id = frame_id
+    message.data = _RECORD.pack(*record)
+    return message
+
+
+def decode_relative_estimates(message):
+    """
+    Return {state: (value, std, flags)} of a ``relative_estimates`` message.
+
+    Fields are read by name and datatype, so a consumer does not depend on their order;
+    a message without them is a ``ValueError``.
+    """
+    offsets = {field.name: (field.offset, field.datatype) for field in message.fields}
+    data = bytes(message.data)
+    decoded = {}
+    for state in STATES:
+        parts = []
+        for suffix, datatype, code in _STATE_LAYOUT:
+            offset, found = offsets.get(state + suffix, (None, None))
+            if found != datatype or message.is_bigendian:
+                raise ValueError(f'not a relative_estimates message: field {state + suffix}')
+            parts.append(struct.unpack_from('<' + code, data, offset)[0])
+        decoded[state] = tuple(parts)
+    return decoded

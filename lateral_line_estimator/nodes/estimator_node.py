@@ -3,7 +3,9 @@ The ``estimator`` node: pressure and IMU topics in, relative-state estimates out
 
 Thin wiring around the ROS-free core: :class:`FrameSynchronizer` assembles the driver's
 messages into frames by exact stamp, :class:`OnlineEstimator` turns each frame into
-estimates, and ``estimate_messages`` builds ``relative_pose`` and ``relative_states``.
+estimates, and ``estimate_messages`` builds ``relative_estimates`` (stamped, typed:
+values, standard deviations and flags per state), ``relative_pose`` and the deprecated
+``relative_states``. Diagnostics go to the absolute ``/diagnostics``.
 docs/estimator.md documents topics, parameters, flags and the tare procedure: the tare
 must be taken in still water, at start and after every ``tare`` service call; until it
 is done every estimate is invalid (NaN in ``relative_states``, variance 1e6 in the pose).
@@ -24,17 +26,18 @@ from lateral_line_estimator.estimation.frame_sync import FrameSynchronizer
 from lateral_line_estimator.estimation.settings import (DEFAULTS, ESTIMATOR_PARAMETERS,
                                                         EstimatorSettings)
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
-from lateral_line_estimator.nodes.diagnostics import diagnostic_array
-from lateral_line_estimator.nodes.estimate_messages import (relative_pose_message,
+from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTICS_TOPIC
+from lateral_line_estimator.nodes.estimate_messages import (relative_estimates_message,
+                                                            relative_pose_message,
                                                             relative_states_message)
+from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node
 from lateral_line_estimator.paths import default_models_dir
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import FluidPressure, Imu
+from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -56,6 +59,9 @@ class EstimatorNode(Node):
 
     def __init__(self, **node_options):
         super().__init__('estimator', **node_options)
+        # The watchdog and the diagnostics run on wall time, so that they go on when a
+        # replayed /clock stops; every stamp they publish comes from the node's clock.
+        self._steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         settings = self._declare_parameters()
         models_dir = settings.models_dir or default_models_dir()
         self.bundle = load_bundle(models_dir, states=settings.states or None)
@@ -70,34 +76,49 @@ class EstimatorNode(Node):
         self._last_lost_s = None
         self._pose_publisher = self.create_publisher(
             PoseWithCovarianceStamped, 'relative_pose', 10)
+        self._estimates_publisher = self.create_publisher(PointCloud2, 'relative_estimates', 10)
+        # Deprecated (no stamp, no flags): kept for one release next to relative_estimates.
         self._states_publisher = self.create_publisher(Float64MultiArray, 'relative_states', 10)
-        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                                            10)
         for sensor, topic in zip(SENSORS, SENSOR_TOPICS):
             self.create_subscription(
                 FluidPressure, f'pressure/{topic}',
                 lambda message, sensor=sensor: self._on_pressure(sensor, message), SENSOR_QOS)
         self.create_subscription(Imu, 'imu/data_raw', self._on_imu, SENSOR_QOS)
         self.create_service(Trigger, 'tare', self._on_tare)
-        self.create_timer(self.sync.timeout_s / 2, self._on_sync_timer)
+        self.create_timer(self.sync.timeout_s / 2, self._on_sync_timer, clock=self._steady_clock)
         self.publish_rate_hz = settings.publish_rate_hz
         if self.publish_rate_hz > 0:
             self.create_timer(1.0 / self.publish_rate_hz, self._on_publish_timer)
-        self.create_timer(settings.diagnostics_period_s, self._publish_diagnostics)
+        self._diagnostics_timer = self.create_timer(
+            settings.diagnostics_period_s, self._publish_diagnostics, clock=self._steady_clock)
         self.get_logger().info(
             f'estimating {list(self.estimator.states)} with bundle {self.bundle.path}'
             f'{" (trained on simulated data)" if self.bundle.simulated else ""}; '
             f'taring over {self.estimator.settings.tare_samples} frames: keep the water still')
 
     def _declare_parameters(self):
-        """Declare every parameter of :data:`ESTIMATOR_PARAMETERS`; return the settings."""
-        values = {}
-        for name, description in ESTIMATOR_PARAMETERS:
-            default = getattr(DEFAULTS, name)
-            # An empty list carries no type: say that states is a list of strings.
-            value = Parameter.Type.STRING_ARRAY if name == 'states' else default
-            values[name] = self.declare_parameter(
-                name, value, ParameterDescriptor(description=description)).value
+        """
+        Declare every parameter of :data:`ESTIMATOR_PARAMETERS`; return the settings.
+
+        Runtime parameters (``frame_id``, ``diagnostics_period_s``) are applied when
+        they change; every other one is read-only, since the bundle, the estimator and
+        the synchroniser are built from it once.
+        """
+        parameters = [NodeParameter(info.name, getattr(DEFAULTS, info.name), info.description,
+                                    info.bounds, info.runtime)
+                      for info in ESTIMATOR_PARAMETERS]
+        values = declare_parameters(self, parameters, {
+            'frame_id': self._set_frame_id,
+            'diagnostics_period_s': self._set_diagnostics_period})
         return EstimatorSettings.from_parameters(values)
+
+    def _set_frame_id(self, frame_id):
+        self.frame_id = frame_id
+
+    def _set_diagnostics_period(self, period_s):
+        self._diagnostics_timer.timer_period_ns = int(round(period_s * 1e9))
 
     def _on_pressure(self, sensor, message):
         self._handle(self.sync.add_pressure(sensor, stamp_ns(message.header),
@@ -144,6 +165,7 @@ class EstimatorNode(Node):
             self._latest = None
 
     def _publish(self, estimate_set):
+        self._estimates_publisher.publish(relative_estimates_message(estimate_set, self.frame_id))
         self._pose_publisher.publish(relative_pose_message(estimate_set, self.frame_id))
         self._states_publisher.publish(relative_states_message(estimate_set))
 
@@ -188,8 +210,9 @@ class EstimatorNode(Node):
                 f'{state}:{flags.name}' for state, flags in self._last_flagged.items())
             or 'none',
         }
-        status = {'name': f'{self.get_fully_qualified_name()}: estimator', 'level': level,
-                  'message': summary, 'hardware_id': str(self.bundle.path), 'values': values}
+        name = self.get_fully_qualified_name()
+        status = {'name': f'{name}: estimator', 'level': level, 'message': summary,
+                  'hardware_id': f'{name}: {self.bundle.path}', 'values': values}
         self._diagnostics_publisher.publish(
             diagnostic_array(self.get_clock().now().to_msg(), [status]))
 

@@ -3,11 +3,12 @@ The ``serial_driver`` node: the STM32 board's frames as ROS topics.
 
 A thin wrapper around :class:`~lateral_line_estimator.driver.serial_link.SerialLink`: it
 declares the parameters, creates the publishers and publishes from the link's reader
-thread (never blocking the executor), and a timer publishes ``diagnostics``. Topics
-(relative, so a namespace per robot works): ``pressure/p0`` .. ``pressure/pr4``
-(FluidPressure, Pa; only the frame's valid sensors), ``pressure/array``
-(Float64MultiArray; only frames with all nine valid), ``imu/data_raw`` (Imu) and
-``diagnostics`` (DiagnosticArray). docs/driver.md describes it all.
+thread (never blocking the executor), and a timer publishes diagnostics. Topics
+(relative, so a namespace per robot works; system-default QoS, reliable, per REP-2003):
+``pressure/p0`` .. ``pressure/pr4`` (FluidPressure, Pa; only the frame's valid
+sensors), ``pressure/array`` (Float64MultiArray; only frames with all nine valid),
+``imu/data_raw`` (Imu); and the absolute ``/diagnostics`` (DiagnosticArray, statuses
+named by the node's full name). docs/driver.md describes it all.
 """
 
 import sys
@@ -15,39 +16,50 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from lateral_line_estimator.driver.readings import DEFAULT_PRESSURE_VARIANCE_PA2
-from lateral_line_estimator.driver.serial_link import LinkSettings, PORT_OPEN, SerialLink
+from lateral_line_estimator.driver.serial_link import (BAUD_RATE_BOUNDS, CLOCK_DRIFT_PPM_BOUNDS,
+                                                       LinkSettings, PORT_OPEN,
+                                                       RECONNECT_PERIOD_S_BOUNDS, SerialLink,
+                                                       STUCK_FRAMES_BOUNDS)
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
-from lateral_line_estimator.nodes.diagnostics import diagnostic_array
+from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTICS_TOPIC
 from lateral_line_estimator.nodes.driver_messages import DriverMessages
+from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_system_default
 import rclpy.time
 from sensor_msgs.msg import FluidPressure, Imu
 from std_msgs.msg import Float64MultiArray
 
-#: (name, default, description) of every parameter; units are in the names.
+#: Every parameter; units are in the names. Bounds are LinkSettings' (the link checks
+#: them too); only diagnostics_period_s applies at run time, the rest is read once.
 PARAMETERS = (
-    ('port', '/dev/ttyACM0', 'serial device of the STM32 board (a symlink is fine)'),
-    ('baud_rate', 921600, 'serial speed in bit/s (ignored by USB CDC and pseudo-terminals)'),
-    ('frame_format', 'binary', "frame format of the board: 'binary' or 'csv' "
-                               '(docs/protocol.md)'),
-    ('frame_id_prefix', 'lateral_line/',
-     'pressure frame ids are this prefix + p0, pl1, ..., pr4'),
-    ('imu_frame_id', 'lateral_line/imu', 'frame id of imu/data_raw'),
-    ('timestamp_mode', 'smoothed',
-     "'smoothed': receive time de-jittered with the MCU clock; 'receive': raw receive time"),
-    ('max_clock_drift_ppm', 100.0,
-     'MCU clock drift (ppm) the smoothed stamps follow; above it stamps restart'),
-    ('reconnect_period_s', 1.0, 'retry period (s) while the port is missing'),
-    ('pressure_variance_pa2', [DEFAULT_PRESSURE_VARIANCE_PA2] * len(SENSORS),
-     'per-sensor pressure variance (Pa^2) in P0, PL1..PL4, PR1..PR4 order; 1.44 is the '
-     'MS5803-01BA white noise at OSR 4096 (1.2 Pa RMS)'),
-    ('stuck_frames', 25,
-     'identical consecutive readings after which a sensor is stuck and withheld'),
-    ('diagnostics_period_s', 1.0, 'diagnostics publish period (s)'),
+    NodeParameter('port', '/dev/ttyACM0', 'serial device of the STM32 board (a symlink is '
+                                          'fine)'),
+    NodeParameter('baud_rate', 921600, 'serial speed in bit/s (ignored by USB CDC and '
+                                       'pseudo-terminals)', BAUD_RATE_BOUNDS),
+    NodeParameter('frame_format', 'binary', "frame format of the board: 'binary' or 'csv' "
+                                            '(docs/protocol.md)'),
+    NodeParameter('frame_id_prefix', 'lateral_line/',
+                  'pressure frame ids are this prefix + p0, pl1, ..., pr4'),
+    NodeParameter('imu_frame_id', 'lateral_line/imu', 'frame id of imu/data_raw'),
+    NodeParameter('timestamp_mode', 'smoothed',
+                  "'smoothed': receive time de-jittered with the MCU clock; 'receive': raw "
+                  'receive time'),
+    NodeParameter('max_clock_drift_ppm', 100.0,
+                  'MCU clock drift (ppm) the smoothed stamps follow; above it stamps restart',
+                  CLOCK_DRIFT_PPM_BOUNDS),
+    NodeParameter('reconnect_period_s', 1.0, 'retry period (s) while the port is missing',
+                  RECONNECT_PERIOD_S_BOUNDS),
+    NodeParameter('pressure_variance_pa2', [DEFAULT_PRESSURE_VARIANCE_PA2] * len(SENSORS),
+                  'per-sensor pressure variance (Pa^2) in P0, PL1..PL4, PR1..PR4 order; 1.44 '
+                  'is the MS5803-01BA white noise at OSR 4096 (1.2 Pa RMS)'),
+    NodeParameter('stuck_frames', 25,
+                  'identical consecutive readings after which a sensor is stuck and withheld',
+                  STUCK_FRAMES_BOUNDS),
+    NodeParameter('diagnostics_period_s', 1.0, 'diagnostics publish period (s)',
+                  (0.01, 3600.0), runtime=True),
 )
 
 
@@ -56,11 +68,8 @@ class SerialDriverNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('serial_driver', **kwargs)
-        # Read once at start (the link is configured from them), hence read-only.
-        value = {name: self.declare_parameter(
-                     name, default,
-                     ParameterDescriptor(description=description, read_only=True)).value
-                 for name, default, description in PARAMETERS}
+        value = declare_parameters(self, PARAMETERS,
+                                   {'diagnostics_period_s': self._set_diagnostics_period})
         settings = LinkSettings(
             port=value['port'], baud_rate=value['baud_rate'],
             frame_format=value['frame_format'], reconnect_period_s=value['reconnect_period_s'],
@@ -69,17 +78,25 @@ class SerialDriverNode(Node):
             pressure_variance_pa2=tuple(value['pressure_variance_pa2']),
             stuck_frames=value['stuck_frames'])
         self._messages = DriverMessages(value['frame_id_prefix'], value['imu_frame_id'])
+        # REP-2003: a sensor driver publishes with the system default (reliable) profile;
+        # each subscriber picks its own (the estimator: sensor data, best effort).
         self._pressure_publishers = [
-            self.create_publisher(FluidPressure, f'pressure/{leaf}', qos_profile_sensor_data)
+            self.create_publisher(FluidPressure, f'pressure/{leaf}', qos_profile_system_default)
             for leaf in SENSOR_TOPICS]
         self._array_publisher = self.create_publisher(Float64MultiArray, 'pressure/array',
-                                                      qos_profile_sensor_data)
-        self._imu_publisher = self.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
-        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+                                                      qos_profile_system_default)
+        self._imu_publisher = self.create_publisher(Imu, 'imu/data_raw',
+                                                    qos_profile_system_default)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                                            10)
         self._previous = None
         self.link = SerialLink(settings, self._publish, clock_ns=self._now_ns, log=self._log)
-        self.create_timer(value['diagnostics_period_s'], self._publish_diagnostics)
+        self._diagnostics_timer = self.create_timer(value['diagnostics_period_s'],
+                                                    self._publish_diagnostics)
         self.link.start()
+
+    def _set_diagnostics_period(self, period_s):
+        self._diagnostics_timer.timer_period_ns = int(round(period_s * 1e9))
 
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
@@ -111,7 +128,7 @@ class SerialDriverNode(Node):
     def _publish_diagnostics(self):
         status = self.link.status()
         now = time.monotonic()
-        statuses = driver_statuses(self.get_name(), status, self._previous, now)
+        statuses = driver_statuses(self.get_fully_qualified_name(), status, self._previous, now)
         self._previous = (now, status)
         self._diagnostics_publisher.publish(
             diagnostic_array(self.get_clock().now().to_msg(), statuses))
@@ -174,11 +191,12 @@ def driver_statuses(node_name, status, previous, now):
         sensor_message = f'{new_withheld} readings withheld since last report'
     else:
         sensor_level, sensor_message = 'OK', 'all readings valid'
+    hardware_id = f"{node_name}: {status['port']}"
     return [
         {'name': f'{node_name}: serial link', 'level': level, 'message': message,
-         'hardware_id': status['port'], 'values': link_values},
+         'hardware_id': hardware_id, 'values': link_values},
         {'name': f'{node_name}: pressure sensors', 'level': sensor_level,
-         'message': sensor_message, 'hardware_id': status['port'], 'values': sensor_values},
+         'message': sensor_message, 'hardware_id': hardware_id, 'values': sensor_values},
     ]
 
 

@@ -90,7 +90,7 @@ def test_state_session_holds_the_simulated_samples_truth_and_stamps(steady):
 
 
 def test_messages_equal_the_serial_drivers(steady):
-    defaults = {name: default for name, default, _ in PARAMETERS}
+    defaults = {item.name: item.default for item in PARAMETERS}
     assert (FRAME_ID_PREFIX, IMU_FRAME_ID) == (defaults['frame_id_prefix'],
                                                defaults['imu_frame_id'])
     _, messages = read_all(steady)

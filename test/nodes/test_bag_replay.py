@@ -219,9 +219,9 @@ def test_replay_into_the_estimator_node_equals_evaluate(graph, bag_bundle, sweep
 def test_params_yaml_holds_every_parameter_with_its_default(graph, short_bag):
     params = yaml.safe_load((Path(__file__).parents[2] / 'config' / 'params.yaml').read_text())
     assert params['/**/bag_replay']['ros__parameters'] == {
-        name: default for name, default, _ in PARAMETERS}
+        item.name: item.default for item in PARAMETERS}
     replay = replay_node(graph, short_bag)
-    for name, default, _ in PARAMETERS:
+    for name, default, *_ in PARAMETERS:
         descriptor = replay.describe_parameter(name)
         assert descriptor.description and descriptor.read_only
         if name not in ('bag', 'topics'):  # topics: declared by type, with no value

@@ -187,5 +187,5 @@ def test_the_default_bundle_is_the_installed_one_else_the_source_tree(tmp_path, 
 
 
 def test_a_negative_publish_rate_is_refused(graph, small_bundle):
-    with pytest.raises(ValueError, match='publish_rate_hz must be >= 0'):
+    with pytest.raises(ValueError, match='parameter publish_rate_hz must be from 0.0 to 1000.0'):
         start_estimator(graph, small_bundle, publish_rate_hz=-1.0)

@@ -133,11 +133,11 @@ def test_bad_parameter_is_refused(graph):
 def test_params_yaml_holds_every_parameter_with_its_default(graph):
     params = yaml.safe_load((Path(__file__).parents[2] / 'config' / 'params.yaml').read_text())
     defaults = params['/**/serial_driver']['ros__parameters']
-    assert defaults == {name: default for name, default, _ in PARAMETERS}
+    assert defaults == {item.name: item.default for item in PARAMETERS}
     driver = graph.driver(port='/nonexistent/port')
-    for name, _, _ in PARAMETERS:
-        descriptor = driver.describe_parameter(name)
-        assert descriptor.description and descriptor.read_only
+    for item in PARAMETERS:
+        descriptor = driver.describe_parameter(item.name)
+        assert descriptor.description and descriptor.read_only == (not item.runtime)
 
 
 def test_node_process_refuses_a_bad_parameter_with_one_line():

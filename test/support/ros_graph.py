@@ -7,7 +7,7 @@ import uuid
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lateral_line_estimator.layout import SENSOR_TOPICS
-from lateral_line_estimator.nodes.diagnostics import values_of
+from lateral_line_estimator.nodes.diagnostics import DIAGNOSTICS_TOPIC, values_of
 from lateral_line_estimator.nodes.estimator_node import EstimatorNode
 from lateral_line_estimator.nodes.serial_driver import SerialDriverNode
 import rclpy
@@ -21,6 +21,23 @@ from std_msgs.msg import Float64MultiArray
 
 #: Best effort like the driver's sensor QoS, with room for a whole test run.
 SUBSCRIBER_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def subscribe_diagnostics(node, received):
+    """
+    Append to ``received`` each /diagnostics array, keeping only ``node``'s namespace.
+
+    Diagnostics go to the absolute /diagnostics with statuses named by each node's full
+    name, so the statuses of other namespaces are dropped here.
+    """
+    prefix = node.get_namespace().rstrip('/') + '/'
+
+    def keep(array):
+        array.status = [status for status in array.status if status.name.startswith(prefix)]
+        if array.status:
+            received.append(array)
+
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, keep, 10)
 
 
 class Collector:
@@ -38,7 +55,7 @@ class Collector:
             Float64MultiArray, 'pressure/array', self.arrays.append, SUBSCRIBER_QOS))
         self.subscriptions.append(node.create_subscription(
             Imu, 'imu/data_raw', self.imu.append, SUBSCRIBER_QOS))
-        node.create_subscription(DiagnosticArray, 'diagnostics', self.diagnostics.append, 10)
+        subscribe_diagnostics(node, self.diagnostics)
 
     def matched(self):
         """Return True once every data subscription sees a publisher."""
@@ -126,7 +143,7 @@ class EstimateCollector:
                                  lambda m: self.states.append((time.monotonic(), m)), 1000)
         node.create_subscription(PoseWithCovarianceStamped, 'relative_pose',
                                  self.poses.append, 1000)
-        node.create_subscription(DiagnosticArray, 'diagnostics', self.diagnostics.append, 10)
+        subscribe_diagnostics(node, self.diagnostics)
 
     def estimator_values(self):
         for array in reversed(self.diagnostics):
