@@ -9,8 +9,11 @@ import sys
 import threading
 import time
 
-from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS
-from lateral_line_estimator.nodes.estimate_messages import (decode_relative_states,
+from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS, STATES
+from lateral_line_estimator.estimation.estimator import EstimateFlag
+from lateral_line_estimator.nodes.estimate_messages import (decode_relative_estimates,
+                                                            decode_relative_states,
+                                                            INVALID_STD, NOT_ESTIMATED,
                                                             UNOBSERVED_VARIANCE)
 from lateral_line_estimator.nodes.estimator_node import EstimatorNode
 from lateral_line_estimator.paths import default_models_dir
@@ -87,6 +90,7 @@ def test_estimates_every_frame_near_the_truth_and_retares_on_request(graph, smal
     assert collector.poses[-1].header.frame_id == 'base_link'
     decoded = [decode_relative_states(m) for _, m in collector.states]
     assert all(math.isnan(values['alpha']) for values, _ in decoded[:TARE_SAMPLES - 5])
+    check_relative_estimates(collector, publisher.sent_stamps)
     yaw = np.array([values['alpha'] for values, _ in decoded[-100:]])
     assert np.isfinite(yaw).all() and abs(np.median(yaw) - YAW) < 0.1
     assert all(math.isnan(values['d']) for values, _ in decoded)  # no model for d
@@ -124,6 +128,31 @@ def test_estimates_every_frame_near_the_truth_and_retares_on_request(graph, smal
     again = [decode_relative_states(m)[0]['alpha'] for _, m in collector.states[before:]]
     assert all(math.isnan(value) for value in again[:TARE_SAMPLES - 5])
     assert collector.estimator_values().get('tare') in ('taring', 'done')
+
+
+def check_relative_estimates(collector, sent_stamps):
+    """relative_estimates: one per frame, the frame's stamp, relative_states' numbers, flags."""
+    assert wait_for(lambda: len(collector.estimates) == len(collector.states))
+    stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in collector.estimates]
+    assert stamps == [(p.header.stamp.sec, p.header.stamp.nanosec) for p in collector.poses]
+    assert set(stamps) <= set(sent_stamps)
+    assert {m.header.frame_id for m in collector.estimates} == {'base_link'}
+    flags_seen = set()
+    for message, (_, array) in zip(collector.estimates, collector.states):
+        record = decode_relative_estimates(message)
+        values, stds = decode_relative_states(array)
+        assert list(record) == list(STATES)
+        for state, (value, std, flags) in record.items():
+            assert math.isfinite(value) and math.isfinite(std)  # never NaN on this topic
+            if math.isnan(values[state]):
+                assert flags != 0 and (value, std) == (0.0, INVALID_STD), (state, record)
+            else:
+                assert flags == 0 and (value, std) == (values[state], stds[state])
+        flags_seen.add(record['alpha'][2])
+        assert record['d'][2] == NOT_ESTIMATED  # the small bundle has no model for d
+    # The tare, then the window filling, then valid estimates, each with its own flag.
+    assert {EstimateFlag.TARING.value, 0} <= flags_seen, flags_seen
+    assert collector.estimates[0].fields[1].name == 'd_std'
 
 
 def test_publishes_at_the_configured_rate(graph, small_bundle):

@@ -15,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 import rclpy.time
-from sensor_msgs.msg import FluidPressure, Imu
+from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_msgs.msg import Float64MultiArray
 
 
@@ -138,7 +138,8 @@ class EstimateCollector:
     """Subscribes to the estimator's outputs and keeps them with their arrival time."""
 
     def __init__(self, node):
-        self.states, self.poses, self.diagnostics = [], [], []
+        self.states, self.poses, self.diagnostics, self.estimates = [], [], [], []
+        node.create_subscription(PointCloud2, 'relative_estimates', self.estimates.append, 1000)
         node.create_subscription(Float64MultiArray, 'relative_states',
                                  lambda m: self.states.append((time.monotonic(), m)), 1000)
         node.create_subscription(PoseWithCovarianceStamped, 'relative_pose',
