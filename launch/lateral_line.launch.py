@@ -1,7 +1,14 @@
 """
 Start the serial driver and the estimator of one follower, with config/params.yaml.
 
-Usage: ros2 launch lateral_line_estimator lateral_line.launch.py namespace:=follower1
+Usage:
+    ros2 launch lateral_line_estimator lateral_line.launch.py namespace:=follower1
+    # replaying a bag into the estimator alone, on the bag's clock (docs/bags.md):
+    ros2 launch lateral_line_estimator lateral_line.launch.py driver:=false use_sim_time:=true
+
+Arguments: ``namespace`` (''), ``params_file`` (the installed config/params.yaml),
+``use_sim_time`` (false: true takes the time from /clock, e.g. ``ros2 bag play --clock``),
+``log_level`` (info) and ``driver`` (true: false starts the estimator only).
 """
 
 import os
@@ -9,23 +16,38 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    """Return the driver and estimator nodes in the chosen namespace."""
+    """Return the driver (unless driver:=false) and estimator nodes in the namespace."""
     share = get_package_share_directory('lateral_line_estimator')
     namespace = LaunchConfiguration('namespace')
     params = LaunchConfiguration('params_file')
+    use_sim_time = LaunchConfiguration('use_sim_time')
+    log_level = LaunchConfiguration('log_level')
+    driver = LaunchConfiguration('driver')
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value='',
                               description='ROS namespace of this follower robot'),
         DeclareLaunchArgument('params_file',
                               default_value=os.path.join(share, 'config', 'params.yaml'),
                               description='YAML file with the node parameters'),
+        DeclareLaunchArgument('use_sim_time', default_value='false',
+                              description='take the time from /clock (bag replay with --clock)'),
+        DeclareLaunchArgument('log_level', default_value='info',
+                              description='log level of both nodes: debug, info, warn, error'),
+        DeclareLaunchArgument('driver', default_value='true',
+                              description='start serial_driver; false for bag replay'),
         Node(package='lateral_line_estimator', executable='serial_driver',
-             name='serial_driver', namespace=namespace, parameters=[params], output='screen'),
+             name='serial_driver', namespace=namespace,
+             parameters=[params, {'use_sim_time': use_sim_time}],
+             ros_arguments=['--log-level', log_level], output='screen',
+             condition=IfCondition(driver)),
         Node(package='lateral_line_estimator', executable='estimator',
-             name='estimator', namespace=namespace, parameters=[params], output='screen'),
+             name='estimator', namespace=namespace,
+             parameters=[params, {'use_sim_time': use_sim_time}],
+             ros_arguments=['--log-level', log_level], output='screen'),
     ])

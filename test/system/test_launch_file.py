@@ -3,7 +3,10 @@ launch/lateral_line.launch.py agrees with the executables, their parameters and 
 
 The launch package is not installed here, so the file is read with ``ast``: its Node
 actions must name installed console scripts, run in the launch argument ``namespace``
-and take the ``params_file`` argument, whose default is config/params.yaml. The declared
+and take the ``params_file`` argument, whose default is config/params.yaml, with
+``use_sim_time`` and ``log_level`` passed to both and ``driver`` as the driver's
+condition; the estimator started with what those arguments put on its command line
+(``driver:=false use_sim_time:=true log_level:=debug``) runs on sim time. The declared
 parameters come from the running nodes themselves: both are started as processes with
 config/params.yaml, and their ``list_parameters`` and ``get_parameters`` services are
 called from a real graph; the YAML must hold exactly those parameters, and the nodes
@@ -16,7 +19,9 @@ import os
 from pathlib import Path
 import uuid
 
-from lateral_line_estimator.offline.stack import console_script, default_params_file, FollowerStack
+from lateral_line_estimator.offline.stack import (ChildProcess, console_script,
+                                                  default_params_file, FollowerStack,
+                                                  node_command, ros_environment)
 import pytest
 from rcl_interfaces.srv import GetParameters, ListParameters
 import rclpy
@@ -42,7 +47,8 @@ def launch_nodes():
     """Return [{package, executable, name, namespace, parameters}] of the launch file's Nodes."""
     tree = ast.parse(LAUNCH_FILE.read_text(), filename=str(LAUNCH_FILE))
     return [{key: _keyword_text(call, key)
-             for key in ('package', 'executable', 'name', 'namespace', 'parameters')}
+             for key in ('package', 'executable', 'name', 'namespace', 'parameters',
+                         'ros_arguments', 'condition')}
             for call in ast.walk(tree)
             if isinstance(call, ast.Call) and getattr(call.func, 'id', None) == 'Node']
 
@@ -72,13 +78,48 @@ def test_launch_file_starts_installed_executables_in_the_namespace_with_the_yaml
         assert node['executable'] in scripts and console_script(node['executable']).exists()
         # The node names in the launch file are the ones params.yaml configures.
         assert node['name'] == node['executable'] and node['name'] in yaml_parameters()
-        assert node['namespace'] == 'namespace' and node['parameters'] == '[params]'
+        assert node['namespace'] == 'namespace'
+        assert node['parameters'] == "[params, {'use_sim_time': use_sim_time}]"
+        assert node['ros_arguments'] == "['--log-level', log_level]"
+    # driver:=false leaves the serial driver out (bag replay into the estimator).
+    assert [node['condition'] for node in nodes] == ['IfCondition(driver)', None]
     arguments = launch_arguments()
-    assert set(arguments) == {'namespace', 'params_file'}
+    assert set(arguments) == {'namespace', 'params_file', 'use_sim_time', 'log_level',
+                              'driver'}
     assert "'config', 'params.yaml'" in arguments['params_file']
+    assert (arguments['use_sim_time'], arguments['log_level'], arguments['driver']) == (
+        'false', 'info', 'true')
     source = LAUNCH_FILE.read_text()
-    assert "namespace = LaunchConfiguration('namespace')" in source
+    for name in ('namespace', 'use_sim_time', 'log_level', 'driver'):
+        assert f"{name} = LaunchConfiguration('{name}')" in source
     assert "params = LaunchConfiguration('params_file')" in source
+
+
+def test_the_estimator_runs_as_launched_for_bag_replay(tmp_path, small_bundle):
+    """driver:=false use_sim_time:=true log_level:=debug: the estimator alone, on sim time."""
+    namespace = f'/t{uuid.uuid4().hex[:12]}'
+    # What launch_ros puts on the command line for those arguments.
+    command = node_command('estimator', namespace, default_params_file(),
+                           {'models_dir': str(small_bundle), 'use_sim_time': True})
+    command += ['--log-level', 'debug']
+    estimator = ChildProcess('estimator', command, ros_environment(os.environ['ROS_DOMAIN_ID']),
+                             tmp_path / 'estimator.log')
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        node = rclpy.create_node('parameter_probe', namespace=namespace, context=context)
+        executor.add_node(node)
+        getter = node.create_client(GetParameters, f'{namespace}/estimator/get_parameters')
+        values = _call(executor, getter, GetParameters.Request(names=['use_sim_time'])).values
+        assert parameter_value_to_python(values[0]) is True
+        assert estimator.running(), estimator.log_text()[-2000:]
+    finally:
+        executor.shutdown()
+        context.try_shutdown()
+        code = estimator.stop()
+    assert code == 0, estimator.log_text()[-2000:]
+    assert '[DEBUG]' in estimator.log_text()
 
 
 def _call(executor, client, request):
