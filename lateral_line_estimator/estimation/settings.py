@@ -49,7 +49,7 @@ ESTIMATOR_PARAMETERS = (
                   (0.0, 1000.0)),
     ParameterInfo('frame_id', 'frame of relative_pose: the follower body (REP-103)',
                   runtime=True),
-    ParameterInfo('tare_samples', "integer: still-water frames averaged by a tare; 0: the "
+    ParameterInfo('tare_samples', 'integer: still-water frames averaged by a tare; 0: the '
                                   "bundle's", (0, 100_000)),
     ParameterInfo('hydrostatic_compensation',
                   'correct pressures for posture changes from the IMU gravity direction'),

@@ -9,8 +9,8 @@ import sys
 import threading
 import time
 
-from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS, STATES
 from lateral_line_estimator.estimation.estimator import EstimateFlag
+from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS, STATES
 from lateral_line_estimator.nodes.estimate_messages import (decode_relative_estimates,
                                                             decode_relative_states,
                                                             INVALID_STD, NOT_ESTIMATED,
