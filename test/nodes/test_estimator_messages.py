@@ -1,13 +1,17 @@
-"""EstimateSet -> relative_states and relative_pose, exactly per DESIGN.md."""
+"""EstimateSet -> relative_estimates, relative_states and relative_pose, per DESIGN.md."""
 
 import math
 
 from lateral_line_estimator.estimation.estimator import Estimate, EstimateFlag, EstimateSet
 from lateral_line_estimator.layout import STATES
-from lateral_line_estimator.nodes.estimate_messages import (decode_relative_states,
+from lateral_line_estimator.nodes.estimate_messages import (decode_relative_estimates,
+                                                            decode_relative_states,
+                                                            INVALID_STD, NOT_ESTIMATED,
+                                                            relative_estimates_message,
                                                             relative_pose_message,
                                                             relative_states_message,
                                                             UNOBSERVED_VARIANCE)
+from sensor_msgs.msg import PointField
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -96,3 +100,38 @@ def test_decoding_refuses_another_layout():
     message.layout.dim[1].label = 'something else'
     with pytest.raises(ValueError, match='not a relative_states message'):
         decode_relative_states(message)
+
+
+def test_relative_estimates_is_one_stamped_record_of_typed_named_fields():
+    message = relative_estimates_message(estimate_set(
+        alpha=Estimate(0.3, 0.02), f=Estimate(0.8, 0.05),
+        A=Estimate(0.4, 0.1, EstimateFlag.OUT_OF_RANGE),
+        phi=Estimate(math.nan, math.nan, EstimateFlag.WARMING_UP | EstimateFlag.SENSOR_MISSING),
+        beta=Estimate(math.inf, 0.1)), 'body')
+    assert (message.header.stamp.sec, message.header.stamp.nanosec) == (12, 345_678_901)
+    assert message.header.frame_id == 'body'
+    assert (message.width, message.height, message.is_bigendian) == (1, 1, False)
+    assert message.point_step == message.row_step == len(message.data) == 7 * 20
+    names = [field.name for field in message.fields]
+    assert names[:3] == ['d', 'd_std', 'd_flags'] and names[-1] == 'gamma_flags'
+    assert {field.datatype for field in message.fields if field.name.endswith('_flags')} == {
+        PointField.UINT32}
+    record = decode_relative_estimates(message)
+    assert record['alpha'] == (0.3, 0.02, 0) and record['f'] == (0.8, 0.05, 0)
+    # Not valid: value 0, std 1000, the flags saying why; never NaN or inf on the topic.
+    assert record['A'] == (0.0, INVALID_STD, EstimateFlag.OUT_OF_RANGE.value)
+    assert record['phi'] == (0.0, INVALID_STD, (EstimateFlag.WARMING_UP
+                                                | EstimateFlag.SENSOR_MISSING).value)
+    assert record['beta'] == (0.0, INVALID_STD, NOT_ESTIMATED)  # inf without a flag
+    for state in ('d', 'gamma'):  # no model
+        assert record[state] == (0.0, INVALID_STD, NOT_ESTIMATED)
+    assert INVALID_STD ** 2 == UNOBSERVED_VARIANCE
+
+
+def test_relative_estimates_is_read_by_field_name_not_position():
+    message = relative_estimates_message(estimate_set(alpha=Estimate(0.3, 0.02)), 'body')
+    message.fields = list(reversed(message.fields))
+    assert decode_relative_estimates(message)['alpha'] == (0.3, 0.02, 0)
+    message.fields = [field for field in message.fields if field.name != 'f_std']
+    with pytest.raises(ValueError, match='f_std'):
+        decode_relative_estimates(message)
