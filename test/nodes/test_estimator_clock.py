@@ -53,7 +53,7 @@ def test_no_frames_estimates_and_diagnostics_are_stamped_in_sim_time(graph, smal
     for i in range(20):
         board.tick(start_ns + i * 20_000_000)
         time.sleep(0.02)
-    # The bag pauses: /clock goes on (ros2 bag play --clock keeps publishing it).
+    # The frames stop while /clock goes on (a paused or gapped replay).
     last_frame_ns = start_ns + 19 * 20_000_000
     for i in range(1, 60):
         board.tick(last_frame_ns + i * 20_000_000, frame=False)
