@@ -44,3 +44,24 @@ def test_the_license_file_is_the_apache_license_package_xml_names():
     text = (ROOT / 'LICENSE').read_text()
     assert 'Apache License' in text and 'Version 2.0, January 2004' in text
     assert 'END OF TERMS AND CONDITIONS' in text
+
+
+#: The rosdep key of each Python distribution setup.py requires (None: no key needed).
+ROSDEP_KEYS = {'setuptools': None, 'numpy': 'python3-numpy', 'scipy': 'python3-scipy',
+               'scikit-learn': 'python3-sklearn', 'joblib': 'python3-joblib',
+               'pyserial': 'python3-serial', 'rosbags': 'python3-rosbags-pip',
+               'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm',
+               'PyYAML': 'python3-yaml', 'psutil': 'python3-psutil'}
+
+
+def test_rosdep_installs_what_setup_py_requires():
+    """README's robot install is ``rosdep install``: package.xml must name every need."""
+    tree = ast.parse((ROOT / 'setup.py').read_text())
+    required = next(ast.literal_eval(keyword.value) for node in ast.walk(tree)
+                    if isinstance(node, ast.Call) for keyword in node.keywords
+                    if keyword.arg == 'install_requires')
+    assert sorted(required) == sorted(ROSDEP_KEYS)
+    manifest = ElementTree.parse(ROOT / 'package.xml').getroot()
+    declared = {element.text for element in manifest.iter('exec_depend')}
+    missing = {key for key in ROSDEP_KEYS.values() if key} - declared
+    assert not missing, sorted(missing)

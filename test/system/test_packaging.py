@@ -78,3 +78,16 @@ def test_share_directory_holds_data_files(colcon_install):
         assert tracked, f'{folder}/ has no files to install'
         for relative in tracked:
             assert (share / relative).is_file(), f'{relative} not installed under {share}'
+
+
+def test_the_offline_tools_run_from_the_install_as_ros2_run_starts_them(colcon_install):
+    """README: after colcon build, ``ros2 run lateral_line_estimator lateral-line ...``."""
+    prefix = colcon_install / PACKAGE
+    site = next(prefix.glob('lib/python3*/site-packages'))
+    # What sourcing install/setup.bash puts in front of the interpreter's own path.
+    env = dict(os.environ, PYTHONPATH=str(site), AMENT_PREFIX_PATH=str(prefix))
+    result = subprocess.run([str(prefix / 'lib' / PACKAGE / 'lateral-line'), '--help'],
+                            env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    for subcommand in ('simulate', 'train', 'evaluate', 'record', 'bench'):
+        assert subcommand in result.stdout
