@@ -2,21 +2,22 @@
 Listen to the estimates of one or more followers from outside the robot's processes.
 
 :class:`EstimateMonitor` owns a private rclpy context and a node spinning in a thread;
-it subscribes to ``relative_states`` and ``relative_pose`` under each namespace and
+it subscribes to ``relative_estimates`` and ``relative_pose`` under each namespace and
 hands every message, decoded, to plain callbacks together with its receive time (ns of
 the system clock, the clock the driver stamps with). The demo, the system benchmark and
 the system tests use it; they stay ROS-free themselves.
 """
 
+import math
 import threading
 import time
 import uuid
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
+from lateral_line_estimator.nodes.estimate_messages import decode_relative_estimates
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import Float64MultiArray
+from sensor_msgs.msg import PointCloud2
 
 #: Queue depth of the subscriptions: room for a burst while the callbacks run.
 QUEUE_DEPTH = 200
@@ -26,12 +27,20 @@ def _stamp_ns(header):
     return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
+def valid_values(message):
+    """Return ({state: value}, {state: std}) of relative_estimates, NaN where flagged."""
+    values, stds = {}, {}
+    for state, (value, std, flags) in decode_relative_estimates(message).items():
+        values[state], stds[state] = (math.nan, math.nan) if flags else (value, std)
+    return values, stds
+
+
 class EstimateMonitor:
     """
     Subscribe to the estimator outputs of ``namespaces``.
 
-    ``on_states(namespace, receive_ns, values, stds)`` gets each ``relative_states``
-    message as {state: value} and {state: std} (SI units, NaN when not valid);
+    ``on_states(namespace, receive_ns, values, stds)`` gets each ``relative_estimates``
+    message as {state: value} and {state: std} (SI units, NaN when flagged);
     ``on_pose(namespace, receive_ns, stamp_ns)`` each ``relative_pose`` header stamp.
     Callbacks run on the monitor's spinning thread. The caller's environment must
     already hold ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and ``ROS_DOMAIN_ID``.
@@ -48,9 +57,9 @@ class EstimateMonitor:
             subscriptions = []
             if on_states is not None:
                 subscriptions.append(self.node.create_subscription(
-                    Float64MultiArray, f'{prefix}/relative_states',
+                    PointCloud2, f'{prefix}/relative_estimates',
                     lambda message, ns=namespace: on_states(ns, time.time_ns(),
-                                                            *decode_relative_states(message)),
+                                                            *valid_values(message)),
                     QUEUE_DEPTH))
             if on_pose is not None:
                 subscriptions.append(self.node.create_subscription(

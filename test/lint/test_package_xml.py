@@ -55,7 +55,7 @@ ROSDEP_KEYS = {'setuptools': None, 'numpy': 'python3-numpy', 'scipy': 'python3-s
 
 
 def test_rosdep_installs_what_setup_py_requires():
-    """README's robot install is ``rosdep install``: package.xml must name every need."""
+    """The robot installs by ``rosdep install`` (README): package.xml names every need."""
     tree = ast.parse((ROOT / 'setup.py').read_text())
     required = next(ast.literal_eval(keyword.value) for node in ast.walk(tree)
                     if isinstance(node, ast.Call) for keyword in node.keywords

@@ -11,10 +11,10 @@ from lateral_line_estimator.nodes.estimate_messages import (decode_relative_esti
                                                             relative_pose_message,
                                                             relative_states_message,
                                                             UNOBSERVED_VARIANCE)
-from sensor_msgs.msg import PointField
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import PointField
 
 STAMP_NS = 12 * 1_000_000_000 + 345_678_901
 
