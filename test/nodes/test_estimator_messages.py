@@ -1,6 +1,8 @@
 """EstimateSet -> relative_estimates, relative_states and relative_pose, per DESIGN.md."""
 
 import math
+from pathlib import Path
+import re
 
 from lateral_line_estimator.estimation.estimator import Estimate, EstimateFlag, EstimateSet
 from lateral_line_estimator.layout import STATES
@@ -135,3 +137,14 @@ def test_relative_estimates_is_read_by_field_name_not_position():
     message.fields = [field for field in message.fields if field.name != 'f_std']
     with pytest.raises(ValueError, match='f_std'):
         decode_relative_estimates(message)
+
+
+def test_the_flag_bits_are_the_ones_docs_controllers_md_lists():
+    doc = (Path(__file__).resolve().parents[2] / 'docs' / 'controllers.md').read_text()
+    rows = re.findall(r'^\| (\d+) \| (\d+) \| `(\w+)` \|', doc, re.M)
+    documented = {name: int(value) for _, value, name in rows}
+    assert all(int(value) == 1 << int(bit) for bit, value, _ in rows)
+    flags = {flag.name: flag.value for flag in EstimateFlag if flag.value}
+    assert documented == {**flags, 'NOT_ESTIMATED': NOT_ESTIMATED}
+    # NOT_ESTIMATED stays clear of every estimator flag, and the bits fit the uint32 field.
+    assert max(flags.values()) < NOT_ESTIMATED < 2 ** 32
