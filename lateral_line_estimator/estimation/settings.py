@@ -62,8 +62,9 @@ ESTIMATOR_PARAMETERS = (
                                   'outside it', (0.0, 10.0)),
     ParameterInfo('max_gap_s', 'float (s): a longer pause between frames restarts the feature '
                                'windows', (0.01, 60.0)),
+    # The node polls every sync_timeout_s / 2: 10 ms keeps that at 200 Hz at most.
     ParameterInfo('sync_timeout_s', "float (s): wait for a frame's missing messages",
-                  (0.001, 10.0)),
+                  (0.01, 10.0)),
     ParameterInfo('sync_hold_frames', 'integer: frames a lost sensor is held before it counts '
                                       'as missing', (0, 1000)),
     ParameterInfo('diagnostics_period_s', 'float (s): diagnostics publish period',
