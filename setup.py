@@ -55,6 +55,13 @@ setup(
             'ros-jazzy-std-srvs',
             'ros-jazzy-ament-index-python',
         ],
+        # Analysis and training on a Dask cluster (--scheduler); joblib 1.4 is the first
+        # whose Dask backend yields results as they come (return_as='generator').
+        'distributed': [
+            'dask',
+            'distributed',
+            'joblib>=1.4',
+        ],
         'test': [
             'pytest',
             'hypothesis',

@@ -5,13 +5,12 @@ Per experiment: C1 and C2 per sensor and both rankings; per feature set: the M =
 sweep of every method for both rankings (in-sample and grouped CV), M_r by the explicit
 rule, per-tree OOB permutation importance and the OOB error against the number of trees
 (a forest on all nine sensors), and the study's 80/20 validation at M_r. All fits are
-independent tasks run by joblib, largest first, with a progress bar.
+independent tasks run by joblib (``offline.parallel``: local processes or a Dask
+cluster, the feature matrices shared once), largest first, with a progress bar.
 """
 
 from dataclasses import asdict, dataclass, field
-import warnings
 
-from joblib import delayed, Parallel
 from lateral_line_estimator.analysis.importance import oob_error_curve, oob_permutation_importance
 from lateral_line_estimator.analysis.methods import make_model
 from lateral_line_estimator.analysis.scoring import score
@@ -21,8 +20,8 @@ from lateral_line_estimator.analysis.sweep import canonical, sensor_sets, sweep_
 from lateral_line_estimator.analysis.validation import holdout_validation
 from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.layout import SENSORS, STATE_SPECS
+from lateral_line_estimator.offline.parallel import workers
 import numpy as np
-from tqdm import tqdm
 
 #: Relative cost of one sample in one fit, per task kind, to start the longest first.
 _COST = {'RF': 1.0, 'SVR': 0.2, 'BPNN': 0.3, 'REG': 0.001}
@@ -87,38 +86,36 @@ class _Matrix:
         self.levels = experiment.levels[rows]
         self.folds = experiment.folds(n_splits)[rows]
 
+    @property
+    def arrays(self):
+        """Return the arrays the tasks receive (shared with the workers once)."""
+        return self.X, self.y, self.levels, self.folds
 
-def _importance_task(state, matrix, settings, checkpoints):
+
+def _importance_task(state, X, y, settings, checkpoints):
     """Fit the final-size forest on all sensors; return importance and the OOB curve."""
-    forest = make_model('RF', state, matrix.X.shape[1], n_trees=settings.final_trees,
-                        seed=settings.sweep.seed).fit(matrix.X, matrix.y)
-    importance = oob_permutation_importance(forest, matrix.X, matrix.y, seed=settings.sweep.seed)
-    trees, mse = oob_error_curve(forest, matrix.X, matrix.y, checkpoints)
+    forest = make_model('RF', state, X.shape[1], n_trees=settings.final_trees,
+                        seed=settings.sweep.seed).fit(X, y)
+    importance = oob_permutation_importance(forest, X, y, seed=settings.sweep.seed)
+    trees, mse = oob_error_curve(forest, X, y, checkpoints)
     return {'importance': importance, 'oob_curve': {'n_trees': trees.tolist(),
                                                     'mse': mse.tolist()}}
 
 
-def _validation_task(state, matrix, settings):
+def _validation_task(state, X, y, levels, settings):
     """Run the study's 80/20 validation of the final-size forest on the selection."""
-    model = make_model('RF', state, matrix.X.shape[1], n_trees=settings.final_trees,
+    model = make_model('RF', state, X.shape[1], n_trees=settings.final_trees,
                        seed=settings.sweep.seed)
-    return holdout_validation(model, matrix.X, matrix.y, matrix.levels,
-                              settings.test_fraction, settings.sweep.seed)
+    return holdout_validation(model, X, y, levels, settings.test_fraction,
+                              settings.sweep.seed)
 
 
-def _run_tasks(tasks, n_jobs, progress, description):
+def _run_tasks(pool, tasks, progress, description):
     """Run ``{key: (cost, function, args)}`` tasks, costliest first; return ``{key: result}``."""
     order = sorted(tasks, key=lambda key: -tasks[key][0])
-
-    def keyed(key, function, args):
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore', UserWarning)
-            return key, function(*args)
-
-    outputs = Parallel(n_jobs=n_jobs, return_as='generator_unordered')(
-        delayed(keyed)(key, tasks[key][1], tasks[key][2]) for key in order)
-    return dict(tqdm(outputs, total=len(order), desc=description, unit='fit',
-                     disable=not progress))
+    results = pool.map([tasks[key][1:] for key in order], progress, description,
+                       ignored=(UserWarning,))
+    return dict(zip(order, results))
 
 
 def _describe(experiment):
@@ -132,12 +129,15 @@ def _describe(experiment):
             'values': np.unique(experiment.levels).tolist()}
 
 
-def run_analysis(experiments, settings=AnalysisSettings(), n_jobs=1, progress=True):
+def run_analysis(experiments, settings=AnalysisSettings(), n_jobs=1, progress=True,
+                 cluster=None):
     """
     Analyse ``experiments`` (a list of :class:`Experiment`); return an AnalysisResult.
 
-    ``n_jobs`` is joblib's worker count (-1: all cores); ``progress`` shows tqdm bars on
-    standard error. Metrics are in SI units.
+    ``n_jobs`` is joblib's worker count (-1: all cores); ``cluster`` (an
+    ``offline.cluster.Cluster``) runs the fits on its Dask workers instead, with the
+    same results; ``progress`` shows tqdm bars on standard error. Metrics are in SI
+    units.
     """
     names = [experiment.name for experiment in experiments]
     if len(set(names)) != len(names):
@@ -166,9 +166,24 @@ def run_analysis(experiments, settings=AnalysisSettings(), n_jobs=1, progress=Tr
             matrix = matrices[experiment.name, feature_set, canonical(SENSORS)]
             tasks['importance', experiment.name, feature_set] = (
                 len(matrix.y) * settings.final_trees * 2, _importance_task,
-                (experiment.state, matrix, settings, settings.oob_checkpoints()))
-    results = _run_tasks(tasks, n_jobs, progress, 'sweep and importance')
+                (experiment.state, matrix.X, matrix.y, settings, settings.oob_checkpoints()))
+    shared = [array for matrix in matrices.values() for array in matrix.arrays]
+    with workers(n_jobs, cluster, shared) as pool:
+        results = _run_tasks(pool, tasks, progress, 'sweep and importance')
+        predictions = _select_and_validate(experiments, settings, summary, rankings,
+                                           matrices, results, pool, progress)
+    return AnalysisResult(summary={'settings': settings.to_dict(), 'experiments': summary},
+                          predictions=predictions)
 
+
+def _select_and_validate(experiments, settings, summary, rankings, matrices, results, pool,
+                         progress):
+    """
+    Select the sensors of every feature set from the sweep and run their validation.
+
+    Fills ``summary`` with each feature set's entry; returns the predictions of
+    :class:`AnalysisResult`.
+    """
     predictions, validations = {}, {}
     for experiment in experiments:
         for feature_set in settings.feature_sets:
@@ -187,12 +202,11 @@ def run_analysis(experiments, settings=AnalysisSettings(), n_jobs=1, progress=Tr
                 'in_sample': fit['in_sample'], 'grouped_cv': fit['grouped_cv']}
             validations['validation', experiment.name, feature_set] = (
                 len(matrix.y) * settings.final_trees, _validation_task,
-                (experiment.state, matrix, settings))
-    for (_, name, feature_set), metrics in _run_tasks(validations, n_jobs, progress,
+                (experiment.state, matrix.X, matrix.y, matrix.levels, settings))
+    for (_, name, feature_set), metrics in _run_tasks(pool, validations, progress,
                                                       '80/20 validation').items():
         summary[name]['feature_sets'][feature_set]['validation'] = metrics
-    return AnalysisResult(summary={'settings': settings.to_dict(), 'experiments': summary},
-                          predictions=predictions)
+    return predictions
 
 
 def _feature_set_summary(name, feature_set, rankings, results, matrix_of, settings):

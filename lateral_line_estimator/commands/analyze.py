@@ -18,6 +18,7 @@ from lateral_line_estimator.analysis import (AnalysisSettings, experiments_from_
                                              write_report)
 from lateral_line_estimator.estimation.features import FEATURE_SETS
 from lateral_line_estimator.layout import STATE_SPECS, STATES
+from lateral_line_estimator.offline.cluster import connect, parse_scheduler
 from lateral_line_estimator.offline.datasets import read_dataset
 import psutil
 import sklearn
@@ -43,6 +44,11 @@ def register(subparsers):
                         help='experiments to analyse (default: every file present)')
     parser.add_argument('--n-jobs', type=int, default=1,
                         help='parallel worker processes (-1: all cores; default 1)')
+    parser.add_argument('--scheduler', metavar='ADDRESS|local[:N]',
+                        help='run the fits on a Dask cluster: a running scheduler '
+                             "(tcp://HOST:8786) or 'local:N' for N worker processes on this "
+                             'host (needs the distributed extra; overrides --n-jobs; same '
+                             'results)')
     parser.add_argument('--trees', type=int, default=SweepSettings.n_trees,
                         help='trees per forest in the M sweep (default %(default)s)')
     parser.add_argument('--final-trees', type=int, default=AnalysisSettings.final_trees,
@@ -120,18 +126,22 @@ def run(args):
     """Analyse the datasets and write the report; return 0."""
     started = time.monotonic()
     settings = settings_from(args)
+    scheduler = parse_scheduler(args.scheduler) if args.scheduler else None
     files = dataset_files(args.data, args.experiments)
     experiments, metadata = [], {}
     for name, path in files.items():
         dataset = read_dataset(path)
         metadata = dataset.metadata or metadata
         experiments += experiments_from_dataset(dataset, source=path.name)
-    result = run_analysis(experiments, settings, n_jobs=args.n_jobs,
-                          progress=not args.no_progress)
+    with connect(scheduler) as cluster:
+        result = run_analysis(experiments, settings, n_jobs=args.n_jobs,
+                              progress=not args.no_progress, cluster=cluster)
+        workers = {'n_jobs': args.n_jobs} if cluster is None else {
+            'scheduler': scheduler.describe(), 'n_jobs': cluster.n_threads}
     header = {
         'package_version': __version__, 'sklearn_version': sklearn.__version__,
         'created_utc': datetime.now(timezone.utc).isoformat(timespec='seconds'),
-        'n_jobs': args.n_jobs, 'wall_time_s': time.monotonic() - started,
+        **workers, 'wall_time_s': time.monotonic() - started,
         'cpu_time_s': cpu_seconds(), 'load_average_1min': os.getloadavg()[0],
         'data': {'dir': str(args.data), 'files': sorted(path.name for path in files.values()),
                  'simulated': bool(metadata.get('simulated', False)),
