@@ -113,7 +113,7 @@ def _validation_task(state, X, y, levels, settings):
 def _run_tasks(pool, tasks, progress, description):
     """Run ``{key: (cost, function, args)}`` tasks, costliest first; return ``{key: result}``."""
     order = sorted(tasks, key=lambda key: -tasks[key][0])
-    results = pool.map([tasks[key][1:] for key in order], progress, description,
+    results = pool.run([tasks[key][1:] for key in order], progress, description,
                        ignored=(UserWarning,))
     return dict(zip(order, results))
 

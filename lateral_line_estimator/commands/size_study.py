@@ -15,12 +15,12 @@ from lateral_line_estimator.analysis.selection import sensor_selection
 from lateral_line_estimator.estimation.bundle import load_bundle
 from lateral_line_estimator.estimation.features import FEATURE_SETS, FeatureSpec
 from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.offline.cluster import connect, parse_scheduler
 from lateral_line_estimator.offline.datasets import read_dataset
-from lateral_line_estimator.offline.size_study import (choose_limits, CHUNK_TREES, plot_curves,
-                                                       size_curve, SIZE_LIMITS, TREE_COUNTS,
+from lateral_line_estimator.offline.size_study import (choose_limits, plot_curves, size_curve,
+                                                       SIZE_LIMITS, TREE_COUNTS,
                                                        write_markdown)
 from lateral_line_estimator.offline.training import ForestSettings, state_file, training_rows
-from tqdm import tqdm
 
 
 def _size_limit(text):
@@ -77,23 +77,28 @@ def register(subparsers):
                              'the reference)')
     parser.add_argument('--cv-splits', type=int, default=5)
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--n-jobs', type=int, default=1, help='parallel jobs per forest')
+    parser.add_argument('--n-jobs', type=int, default=1,
+                        help="parallel jobs (joblib): each state's chunks of trees and folds")
+    parser.add_argument('--scheduler', metavar='ADDRESS|local[:N]',
+                        help='fit on a Dask cluster: a running scheduler (tcp://HOST:8786) '
+                             "or 'local:N' for N worker processes on this host (needs the "
+                             'distributed extra; overrides --n-jobs; the same results)')
     parser.set_defaults(func=run)
 
 
 def run(args):
     """Run the size study on the states of a dataset directory."""
     specs = study_specs(args)
+    scheduler = parse_scheduler(args.scheduler) if args.scheduler else None
     args.out.mkdir(parents=True, exist_ok=True)
     curves = {}
-    total = len(args.states) * len(args.limits) * (max(args.trees) // CHUNK_TREES)
-    with tqdm(total=total, desc='size study', unit='chunk') as bar:
+    with connect(scheduler) as cluster:
         for state, (spec, forest) in specs.items():
             dataset = read_dataset(state_file(args.data, state))
             features, values, folds = training_rows(dataset, state, spec, args.cv_splits)
             curves[state] = size_curve(features, values, folds, spec, tuple(args.trees),
-                                       tuple(args.limits), args.seed, bar.update, args.n_jobs,
-                                       forest)
+                                       tuple(args.limits), args.seed, True, args.n_jobs,
+                                       forest, cluster, f'size study {state}')
     result = {'specs': {state: dict(spec.to_dict(), algorithm=forest.algorithm,
                                     max_features=forest.max_features)
                         for state, (spec, forest) in specs.items()},

@@ -16,6 +16,7 @@ from lateral_line_estimator.analysis.selection import sensor_selection
 from lateral_line_estimator.estimation.features import DEFAULT_WINDOW_S, FEATURE_SETS, FeatureSpec
 from lateral_line_estimator.layout import STATES
 from lateral_line_estimator.offline.bundle_writer import write_bundle
+from lateral_line_estimator.offline.cluster import connect, parse_scheduler
 from lateral_line_estimator.offline.datasets import read_dataset
 from lateral_line_estimator.offline.samples import pretreatment_of
 from lateral_line_estimator.offline.training import (ALGORITHMS, best_state_model, dataset_info,
@@ -143,7 +144,12 @@ def register(subparsers):
                         help='folds of the grouped (by recording) cross-validation, '
                              '0 to skip (default: %(default)s)')
     parser.add_argument('--seed', type=int, default=0, help='random seed of the forests')
-    parser.add_argument('--n-jobs', type=int, default=1, help='parallel jobs (joblib)')
+    parser.add_argument('--n-jobs', type=int, default=1,
+                        help="parallel jobs (joblib): each state's candidates and folds")
+    parser.add_argument('--scheduler', metavar='ADDRESS|local[:N]',
+                        help='fit on a Dask cluster: a running scheduler (tcp://HOST:8786) '
+                             "or 'local:N' for N worker processes on this host (needs the "
+                             'distributed extra; overrides --n-jobs; the same forests)')
     parser.set_defaults(func=run)
 
 
@@ -159,24 +165,27 @@ def run(args):
         raise ValueError('several feature sets or windows are chosen between by grouped-CV '
                          'R^2: that needs --cv-splits of 2 or more')
     chosen = sensor_selection(args.analysis, args.sensors, feature_sets)
+    scheduler = parse_scheduler(args.scheduler) if args.scheduler else None
     forest = ForestSettings(n_estimators=args.n_estimators, max_leaf_nodes=args.max_leaf_nodes,
                             max_depth=args.max_depth, min_samples_leaf=args.min_samples_leaf,
                             algorithm=args.forest, max_features=args.max_features)
     models = {}
     pretreatment = metadata = None
     joint = read_dataset(args.data / 'joint.csv') if args.protocol == 'joint' else None
-    for state in tqdm(args.states, desc='train', unit='state'):
-        dataset = joint if joint is not None else read_dataset(state_file(args.data, state))
-        path = dataset.path
-        if pretreatment is None:
-            pretreatment, metadata = pretreatment_of(dataset.metadata), dataset.metadata
-        candidates = []
-        for feature_set, window_s in specs[state]:
-            sensors, selection = chosen[state, feature_set]
-            candidates.append((FeatureSpec(feature_set, sensors, window_s), selection))
-        models[state] = best_state_model(
-            dataset, state, candidates, forest, random_state=args.seed, n_jobs=args.n_jobs,
-            cv_splits=args.cv_splits, dataset_name=path.name, report=tqdm.write)
+    with connect(scheduler) as cluster:
+        for state in tqdm(args.states, desc='train', unit='state'):
+            dataset = joint if joint is not None else read_dataset(state_file(args.data, state))
+            path = dataset.path
+            if pretreatment is None:
+                pretreatment, metadata = pretreatment_of(dataset.metadata), dataset.metadata
+            candidates = []
+            for feature_set, window_s in specs[state]:
+                sensors, selection = chosen[state, feature_set]
+                candidates.append((FeatureSpec(feature_set, sensors, window_s), selection))
+            models[state] = best_state_model(
+                dataset, state, candidates, forest, random_state=args.seed,
+                n_jobs=args.n_jobs, cv_splits=args.cv_splits, dataset_name=path.name,
+                report=tqdm.write, cluster=cluster)
     write_bundle(args.out, models, pretreatment, dataset_info(args.data, metadata))
     print(f'wrote {args.out}/manifest.json and {len(models)} forest file(s)')
     return 0

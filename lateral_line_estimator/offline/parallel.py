@@ -40,7 +40,7 @@ class Workers:
     def __init__(self, n_jobs):
         self.n_jobs = n_jobs
 
-    def map(self, calls, progress=False, description='', unit='fit', ignored=()):
+    def run(self, calls, progress=False, description='', unit='fit', ignored=()):
         """
         Run ``calls`` (``(function, args)`` pairs); return their results in call order.
 

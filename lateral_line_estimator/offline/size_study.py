@@ -18,6 +18,7 @@ from dataclasses import replace
 import io
 from pathlib import Path
 
+from lateral_line_estimator.offline.parallel import workers
 from lateral_line_estimator.offline.sklearn_forest import pack_sklearn
 from lateral_line_estimator.offline.training import ForestSettings, make_forest
 import numpy as np
@@ -44,42 +45,59 @@ def _compressed_bytes(trees):
     return len(buffer.getvalue())
 
 
+def _chunk_task(n_features, limits, seed, features, values, folds, held_out):
+    """
+    Grow one chunk of trees on the rows outside fold ``held_out``, or on all rows (None).
+
+    Returns the chunk's predictions of the held-out rows, or, grown on all rows, its
+    ``(node count, deepest tree, compressed bytes)``.
+    """
+    train = np.ones(len(values), dtype=bool) if held_out is None else folds != held_out
+    forest = make_forest(n_features, limits, seed).fit(features[train], values[train])
+    if held_out is not None:
+        return forest.predict(features[~train])
+    return (sum(tree.tree_.node_count for tree in forest.estimators_),
+            max(tree.tree_.max_depth for tree in forest.estimators_),
+            _compressed_bytes(forest.estimators_))
+
+
 def size_curve(features, values, folds, spec, tree_counts=TREE_COUNTS,
-               size_limits=SIZE_LIMITS, random_state=0, progress=None, n_jobs=1,
-               settings=ForestSettings()):
+               size_limits=SIZE_LIMITS, random_state=0, progress=False, n_jobs=1,
+               settings=ForestSettings(), cluster=None, description='size study'):
     """
     Return one row per (size limit, tree count): grouped-CV ``r2``, ``mae``, ``size_mb``.
 
     ``size_limits`` are (max leaves, max depth) pairs, None unlimited; ``folds`` (n,)
     is each row's cross-validation fold (``training.cv_folds``); ``size_mb`` is the
     compressed size of the forest trained on all rows (what would ship), ``n_nodes``
-    its node count, ``depth`` its deepest tree. ``progress`` is called after each chunk.
-    ``settings`` give the algorithm and split features (their size fields are replaced).
+    its node count, ``depth`` its deepest tree. ``progress`` draws a bar (named
+    ``description``) over the chunks' fits. ``settings`` give the algorithm and split
+    features (their size fields are replaced). The fits run on ``n_jobs`` local
+    processes or on ``cluster`` (``offline.cluster.Cluster``), with the same rows.
     """
     if any(count % CHUNK_TREES for count in tree_counts):
         raise ValueError(f'tree counts must be multiples of {CHUNK_TREES}, got {tree_counts}')
     chunks = max(tree_counts) // CHUNK_TREES
-    splits = [(np.flatnonzero(folds != fold), np.flatnonzero(folds == fold))
-              for fold in np.unique(folds)]
+    held_out = (*np.unique(folds), None)
+    calls = [(_chunk_task, (spec.n_features,
+                            replace(settings, n_estimators=CHUNK_TREES, max_leaf_nodes=leaves,
+                                    max_depth=depth),
+                            random_state + chunk, features, values, folds, fold))
+             for leaves, depth in size_limits for chunk in range(chunks)
+             for fold in held_out]
+    with workers(n_jobs, cluster, (features, values, folds)) as pool:
+        results = iter(pool.run(calls, progress, description))
     rows = []
     for leaves, depth in size_limits:
-        limits = replace(settings, n_estimators=CHUNK_TREES, max_leaf_nodes=leaves,
-                         max_depth=depth)
         summed = np.zeros(len(values))
         n_nodes = size_bytes = deepest = 0
         for chunk in range(chunks):
-            seed = random_state + chunk
-            for train, test in splits:
-                forest = make_forest(spec.n_features, limits, seed, n_jobs=n_jobs)
-                forest.fit(features[train], values[train])
-                summed[test] += forest.predict(features[test]) * CHUNK_TREES
-            full = make_forest(spec.n_features, limits, seed, n_jobs=n_jobs)
-            full.fit(features, values)
-            n_nodes += sum(tree.tree_.node_count for tree in full.estimators_)
-            deepest = max(deepest, max(tree.tree_.max_depth for tree in full.estimators_))
-            size_bytes += _compressed_bytes(full.estimators_)
-            if progress is not None:
-                progress()
+            for fold in held_out[:-1]:
+                summed[folds == fold] += next(results) * CHUNK_TREES
+            nodes, depth_of_chunk, chunk_bytes = next(results)
+            n_nodes += nodes
+            deepest = max(deepest, depth_of_chunk)
+            size_bytes += chunk_bytes
             n_trees = (chunk + 1) * CHUNK_TREES
             if n_trees in tree_counts:
                 predicted = summed / n_trees

@@ -13,6 +13,7 @@ from pathlib import Path
 from lateral_line_estimator.estimation.bundle import StateModel
 from lateral_line_estimator.layout import STATE_SPECS
 from lateral_line_estimator.offline.metrics import regression_metrics
+from lateral_line_estimator.offline.parallel import workers
 from lateral_line_estimator.offline.samples import (dataset_features, dataset_rate_hz,
                                                     recording_folds, recording_groups,
                                                     state_values)
@@ -106,34 +107,70 @@ def training_rows(dataset, state, spec, n_splits=5):
     return features[keep], state_values(dataset, state)[keep], folds
 
 
-def train_state_model(dataset, state, spec, settings=ForestSettings(), random_state=0,
-                      n_jobs=1, cv_splits=5, selection=None, dataset_name=''):
+def _fit_task(n_features, settings, random_state, features, values, folds, held_out):
     """
-    Train one state's forest and return its :class:`StateModel`.
+    Fit one forest on the rows outside fold ``held_out``, or on all rows if it is None.
 
-    ``dataset`` is a study experiment file or a joint file (``datasets.read_dataset``);
-    ``spec`` the :class:`FeatureSpec`; ``settings`` the forest's :class:`ForestSettings`;
-    ``cv_splits`` the folds of the grouped cross-validation (0 skips it, for quick
-    tests); ``selection`` how the sensors were chosen (recorded in the manifest).
+    Returns the fitted forest (all rows), or its predictions (SI) of the held-out rows.
     """
-    features, values, folds = training_rows(dataset, state, spec, cv_splits)
-    if len(values) == 0:
-        raise ValueError(f'no complete feature rows for {state} in {dataset_name or "dataset"}')
-    forest = make_forest(spec.n_features, settings, random_state, n_jobs=n_jobs)
-    forest.fit(features, values)
+    train = np.ones(len(values), dtype=bool) if held_out is None else folds != held_out
+    forest = make_forest(n_features, settings, random_state).fit(features[train],
+                                                                 values[train])
+    return forest if held_out is None else forest.predict(features[~train])
+
+
+def train_state_models(dataset, state, candidates, settings=ForestSettings(), random_state=0,
+                       n_jobs=1, cv_splits=5, dataset_name='', cluster=None):
+    """
+    Train one state's forest on each ``(FeatureSpec, selection)`` candidate.
+
+    Returns their :class:`StateModel` in candidate order. Every fit (each candidate on
+    all rows, and on all rows but one fold of the grouped cross-validation) is one task
+    of ``offline.parallel.workers``: ``n_jobs`` local processes or ``cluster``, with the
+    same forests either way. See :func:`train_state_model` for the other arguments.
+    """
+    rows = []
+    for spec, _ in candidates:
+        features, values, folds = training_rows(dataset, state, spec, cv_splits)
+        if len(values) == 0:
+            raise ValueError(f'no complete feature rows for {state} in '
+                             f'{dataset_name or "dataset"}')
+        held_out = np.unique(folds) if cv_splits else ()
+        if cv_splits and len(held_out) != cv_splits:
+            raise ValueError(f'{state} in {dataset_name or "dataset"}: {cv_splits}-fold '
+                             f'grouped cross-validation needs at least {cv_splits} '
+                             f'recordings per value, found {len(held_out)} folds')
+        rows.append((features, values, folds, held_out))
+    calls = [(_fit_task, (spec.n_features, settings, random_state, features, values, folds,
+                          fold))
+             for (spec, _), (features, values, folds, held_out) in zip(candidates, rows)
+             for fold in (None, *held_out)]
+    shared = [array for features, values, folds, _ in rows
+              for array in (features, values, folds) if array is not None]
+    with workers(n_jobs, cluster, shared) as pool:
+        fits = iter(pool.run(calls))
+    return [_state_model(dataset, state, spec, settings, random_state, selection,
+                         dataset_name, features, values, folds, held_out, fits)
+            for (spec, selection), (features, values, folds, held_out)
+            in zip(candidates, rows)]
+
+
+def _state_model(dataset, state, spec, settings, random_state, selection, dataset_name,
+                 features, values, folds, held_out, fits):
+    """Return the :class:`StateModel` of one candidate from its fits (taken from ``fits``)."""
+    forest = next(fits)
     per_value = dataset.swept
     metrics = {'in_sample': regression_metrics(values, forest.predict(features), per_value)}
-    if cv_splits:
-        predicted = grouped_cv_predict(
-            make_forest(spec.n_features, settings, random_state, n_jobs=n_jobs),
-            features, values, folds, cv_splits)
+    if len(held_out):
+        predicted = np.empty(len(values))
+        for fold in held_out:
+            predicted[folds == fold] = next(fits)
         metrics['grouped_cv'] = {**regression_metrics(values, predicted, per_value),
-                                 'n_splits': cv_splits}
-    packed = pack_sklearn(forest)
+                                 'n_splits': len(held_out)}
     state_spec = STATE_SPECS[state]
     return StateModel(
         state=state, unit=state_spec.unit, description=state_spec.description,
-        features=spec, forest=packed,
+        features=spec, forest=pack_sklearn(forest),
         feature_min=features.min(axis=0), feature_max=features.max(axis=0),
         state_min=float(values.min()), state_max=float(values.max()), metrics=metrics,
         hyperparameters={**settings.to_dict(),
@@ -142,6 +179,22 @@ def train_state_model(dataset, state, spec, settings=ForestSettings(), random_st
         selection=dict(selection or {}),
         dataset={'file': dataset_name, 'rows': int(len(values)),
                  'recordings': int(len(np.unique(recording_groups(dataset))))})
+
+
+def train_state_model(dataset, state, spec, settings=ForestSettings(), random_state=0,
+                      n_jobs=1, cv_splits=5, selection=None, dataset_name='', cluster=None):
+    """
+    Train one state's forest and return its :class:`StateModel`.
+
+    ``dataset`` is a study experiment file or a joint file (``datasets.read_dataset``);
+    ``spec`` the :class:`FeatureSpec`; ``settings`` the forest's :class:`ForestSettings`;
+    ``cv_splits`` the folds of the grouped cross-validation (0 skips it, for quick
+    tests); ``selection`` how the sensors were chosen (recorded in the manifest);
+    ``n_jobs`` the local processes that fit the forests, or ``cluster`` (an
+    ``offline.cluster.Cluster``) the Dask workers.
+    """
+    return train_state_models(dataset, state, [(spec, selection)], settings, random_state,
+                              n_jobs, cv_splits, dataset_name, cluster)[0]
 
 
 #: A candidate this close to the best grouped-CV R^2 counts as good as the best: the
@@ -155,7 +208,7 @@ FEATURE_SET_RULE = (f'the first candidate (in the order sample, window, window+i
 
 
 def best_state_model(dataset, state, candidates, settings=ForestSettings(), random_state=0,
-                     n_jobs=1, cv_splits=5, dataset_name='', report=None):
+                     n_jobs=1, cv_splits=5, dataset_name='', report=None, cluster=None):
     """
     Train one state on each candidate feature spec; return the chosen :class:`StateModel`.
 
@@ -166,15 +219,17 @@ def best_state_model(dataset, state, candidates, settings=ForestSettings(), rand
     ``selection`` then holds ``feature_set_choice``: the rule, the chosen candidate's
     label and every candidate's in-sample and grouped-CV R^2 and MAE, so the manifest
     shows the comparison. ``report`` (e.g. ``print``) receives one line per candidate.
+    ``n_jobs`` and ``cluster`` are :func:`train_state_models`'s: all the candidates'
+    fits run in parallel.
     """
     if len(candidates) > 1 and cv_splits < 2:
         raise ValueError('choosing a feature set needs grouped cross-validation '
                          f'(cv_splits >= 2), got {cv_splits}')
-    models, comparison = [], {}
-    for spec, selection in candidates:
-        model = train_state_model(dataset, state, spec, settings, random_state, n_jobs,
-                                  cv_splits, selection, dataset_name)
-        models.append(model)
+    models = train_state_models(dataset, state, candidates, settings, random_state, n_jobs,
+                                cv_splits, dataset_name, cluster)
+    comparison = {}
+    for model in models:
+        spec = model.features
         cv = model.metrics.get('grouped_cv')
         comparison[spec.label] = {
             'feature_set': spec.feature_set, 'window_s': spec.window_s,
