@@ -111,8 +111,11 @@ def render_markdown(summary):
              f'{summary.get("package_version", "?")}, scikit-learn '
              f'{summary.get("sklearn_version", "?")}) at {summary.get("created_utc", "?")}; '
              f'wall time {_duration(summary.get("wall_time_s"))} with n_jobs = '
-             f'{summary.get("n_jobs", "?")}, CPU time {_duration(summary.get("cpu_time_s"))} '
-             f'over all processes, load average {_number(summary.get("load_average_1min"))} '
+             f'{summary.get("n_jobs", "?")}'
+             + (f' on the Dask scheduler {summary["scheduler"]}' if 'scheduler' in summary
+                else '')
+             + f', CPU time {_duration(summary.get("cpu_time_s"))} over all processes on '
+             f'this machine, load average {_number(summary.get("load_average_1min"))} '
              'at the end (the machine may have been shared).', '',
              'MAE and values are in report units (deg, mm, Hz); analysis.json holds the same '
              'numbers in SI units (rad, m, Hz). docs/analysis.md explains every number.', '']

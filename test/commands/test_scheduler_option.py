@@ -42,6 +42,7 @@ def test_analyze_gives_the_same_numbers_on_a_cluster(study, tmp_path):
     assert ({key: value for key, value in local.items() if key not in RUN_FACTS}
             == {key: value for key, value in remote.items() if key not in RUN_FACTS})
     assert set(local['experiments']) == {'f', 'beta'}
+    assert 'with n_jobs = 2 on the Dask scheduler local:2' in (cluster / 'report.md').read_text()
 
 
 def test_train_writes_the_same_forests_on_a_cluster(study, tmp_path):
