@@ -138,8 +138,8 @@ def train_state_models(dataset, state, candidates, settings=ForestSettings(), ra
         held_out = np.unique(folds) if cv_splits else ()
         if cv_splits and len(held_out) != cv_splits:
             raise ValueError(f'{state} in {dataset_name or "dataset"}: {cv_splits}-fold '
-                             f'grouped cross-validation needs at least {cv_splits} '
-                             f'recordings per value, found {len(held_out)} folds')
+                             f'grouped cross-validation needs {cv_splits} recordings (of '
+                             f'each value in a study file), found {len(held_out)} folds')
         rows.append((features, values, folds, held_out))
     calls = [(_fit_task, (spec.n_features, settings, random_state, features, values, folds,
                           fold))
