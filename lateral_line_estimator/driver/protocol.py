@@ -16,6 +16,8 @@ the next sync after any corruption and count what they rejected.
 
 import binascii
 from dataclasses import asdict, dataclass
+import numbers
+import re
 import struct
 from typing import NamedTuple
 
@@ -32,6 +34,12 @@ TEMPERATURE_COUNTS_PER_C = 100
 ACCEL_COUNTS_PER_MPS2 = 1000
 GYRO_COUNTS_PER_RADPS = 1000
 FRAME_FORMATS = ('binary', 'csv')
+#: Status bits a version-1 frame may set: nine sensors and the IMU; bits 10..15 are
+#: reserved and must be 0.
+STATUS_BITS = (1 << (N_SENSORS + 1)) - 1
+_U16_MAX = 0xFFFF
+_U32_MAX = 0xFFFFFFFF
+_I16_RANGE = (-0x8000, 0x7FFF)
 
 _FRAME = struct.Struct(f'<2sBBHI{N_SENSORS}I{N_SENSORS}h6hHH')
 FRAME_BYTES = _FRAME.size
@@ -44,6 +52,11 @@ CSV_START = b'$LL'
 _CSV_FIELDS = 4 + 2 * N_SENSORS + 6 + 1
 #: A CSV line longer than this without a newline is garbage; it bounds the buffer.
 _CSV_MAX_LINE = 512
+#: What a CSV field may look like: plain decimal digits, as the encoder writes them, with
+#: at most as many digits as the binary field can carry. Python's ``int`` and ``float``
+#: also take '1_0', ' 7', 'nan', '1e308' and 330-digit numbers; none of them is a frame.
+_CSV_UNSIGNED = re.compile(rb'[0-9]{1,10}')
+_CSV_DECIMAL = re.compile(rb'-?[0-9]{1,5}(\.[0-9]{1,6})?')
 
 
 class Frame(NamedTuple):
@@ -64,6 +77,55 @@ class Frame(NamedTuple):
     accel_mps2: tuple
     gyro_radps: tuple
     status: int = 0
+
+
+def _outside(values, scale, low, high):
+    """Return True if a value is not finite or its wire count lies outside [low, high]."""
+    for value in values:
+        try:
+            count = float(value) * scale
+        except (TypeError, ValueError, OverflowError):
+            return True
+        # A non-finite count fails both comparisons; the rounding matches the encoder's.
+        if not (low - 0.5 <= count < high + 0.5):
+            return True
+    return False
+
+
+def _short(value):
+    """Return ``repr(value)`` cut to 20 characters: a 330-digit number fits one log line."""
+    text = repr(value)
+    return text if len(text) <= 20 else text[:17] + '...'
+
+
+def frame_problem(frame, measurements=True):
+    """
+    Return why ``frame`` holds a value a version-1 frame cannot carry, or '' if none.
+
+    The ranges are those of the binary fields (docs/protocol.md): seq u16,
+    mcu_time_us u32, pressures u32 counts, temperatures, accelerations and angular rates
+    i16 counts, status bits 0..9 only (10..15 are reserved). Values must be finite and
+    seq, time and status integers. ``measurements`` False checks the counts of values
+    and the integer fields only (seq, time, status), what a conversion needs.
+    """
+    if len(frame.pressure_pa) != N_SENSORS or len(frame.temperature_c) != N_SENSORS \
+            or len(frame.accel_mps2) != 3 or len(frame.gyro_radps) != 3:
+        return 'wrong number of values'
+    for name, value, high in (('seq', frame.seq, _U16_MAX),
+                              ('mcu_time_us', frame.mcu_time_us, _U32_MAX),
+                              ('status', frame.status, STATUS_BITS)):
+        if not (isinstance(value, numbers.Integral) and 0 <= value <= high):
+            return f'{name} {_short(value)} outside 0..{high}'
+    if not measurements:
+        return ''
+    for name, values, scale, low, high in (
+            ('pressure', frame.pressure_pa, 1 / PRESSURE_PA_PER_COUNT, 0, _U32_MAX),
+            ('temperature', frame.temperature_c, TEMPERATURE_COUNTS_PER_C, *_I16_RANGE),
+            ('acceleration', frame.accel_mps2, ACCEL_COUNTS_PER_MPS2, *_I16_RANGE),
+            ('angular rate', frame.gyro_radps, GYRO_COUNTS_PER_RADPS, *_I16_RANGE)):
+        if _outside(values, scale, low, high):
+            return f'{name} outside the protocol range'
+    return ''
 
 
 def _counts(values, scale):
@@ -134,7 +196,11 @@ class ParserCounters:
 
     ``resyncs`` counts the times it had to skip bytes (``discarded_bytes`` in all) to
     find the next valid frame; ``crc_errors``, ``length_errors`` and ``version_errors``
-    count rejected frame candidates; ``sequence_gaps`` counts jumps in the sequence
+    count rejected frame candidates; ``field_errors`` CSV lines with a valid CRC whose
+    fields are not plain numbers of the protocol's form (``1_0``, ``nan``, 330 digits);
+    ``range_errors`` frames with a valid CRC holding a value the protocol cannot carry
+    (:func:`frame_problem`: a status of 10**30, a negative sequence number, an
+    acceleration of 1e308, reserved status bits); ``sequence_gaps`` counts jumps in the sequence
     number and ``dropped_frames`` the frames missing in them; ``sequence_resets``
     counts backward jumps (a board restart or a repeated frame).
     """
@@ -146,6 +212,8 @@ class ParserCounters:
     crc_errors: int = 0
     length_errors: int = 0
     version_errors: int = 0
+    field_errors: int = 0
+    range_errors: int = 0
     sequence_gaps: int = 0
     dropped_frames: int = 0
     sequence_resets: int = 0
@@ -174,6 +242,13 @@ class _FrameParser:
         if count > 0:
             self.counters.discarded_bytes += count
             self._skipping = True
+
+    def _checked(self, frame):
+        """Return ``frame`` if the protocol can carry its values, else count it, None."""
+        if frame_problem(frame):
+            self.counters.range_errors += 1
+            return None
+        return frame
 
     def _accept(self, frame):
         counters = self.counters
@@ -243,9 +318,13 @@ class BinaryFrameParser(_FrameParser):
                 (fields[-5] / GYRO_COUNTS_PER_RADPS, fields[-4] / GYRO_COUNTS_PER_RADPS,
                  fields[-3] / GYRO_COUNTS_PER_RADPS),
                 fields[-2])
+            position = end
+            if self._checked(frame) is None:
+                # Reserved status bits: a valid CRC from a board this parser does not know.
+                self._discard(FRAME_BYTES)
+                continue
             self._accept(frame)
             frames.append(frame)
-            position = end
         self._buffer = buffer[position:]
         return frames
 
@@ -295,17 +374,22 @@ class CsvFrameParser(_FrameParser):
             counters.length_errors += 1
             self._discard(len(line) + 1 - start)
             return None
-        try:
-            numbers = [float(field) for field in fields[2:]]
-            return Frame(int(fields[2]), int(fields[3]),
-                         tuple(int(field) for field in fields[4:4 + N_SENSORS]),
-                         tuple(numbers[2 + N_SENSORS:2 + 2 * N_SENSORS]),
-                         tuple(numbers[-7:-4]), tuple(numbers[-4:-1]), int(fields[-1]))
-        except ValueError:
-            # A line with a valid CRC but unreadable numbers: a broken encoder.
-            counters.length_errors += 1
+        unsigned = fields[2:4 + N_SENSORS] + fields[-1:]
+        decimal = fields[4 + N_SENSORS:-1]
+        if not (all(_CSV_UNSIGNED.fullmatch(field) for field in unsigned)
+                and all(_CSV_DECIMAL.fullmatch(field) for field in decimal)):
+            # A valid CRC but fields no encoder of this protocol writes: a broken board.
+            counters.field_errors += 1
             self._discard(len(line) + 1 - start)
             return None
+        numbers = [float(field) for field in decimal]
+        frame = self._checked(Frame(
+            int(fields[2]), int(fields[3]), tuple(int(field) for field in fields[4:4 + N_SENSORS]),
+            tuple(numbers[:N_SENSORS]), tuple(numbers[N_SENSORS:N_SENSORS + 3]),
+            tuple(numbers[N_SENSORS + 3:]), int(fields[-1])))
+        if frame is None:
+            self._discard(len(line) + 1 - start)
+        return frame
 
 
 def make_parser(frame_format='binary'):

@@ -11,6 +11,7 @@ the diagnostics report.
 """
 
 from dataclasses import dataclass
+import math
 import os
 import select
 import threading
@@ -29,6 +30,11 @@ PORT_WAITING = 'waiting for port'
 PORT_CLOSED = 'closed'
 #: Most bytes taken by one read: 50 binary frames, far more than arrive between wake-ups.
 READ_BYTES = 4096
+#: Serial speeds (bit/s) the link accepts: the slowest standard rate to the fastest USB
+#: UART bridges; termios rejects anything beyond with an OverflowError.
+BAUD_RATE_RANGE = (50, 12_000_000)
+#: After the first, an unexpected reader error is logged at most once per this many s.
+ERROR_LOG_PERIOD_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -63,6 +69,10 @@ class LinkSettings:
         if self.timestamp_mode not in TIMESTAMP_MODES:
             raise ValueError(f'timestamp_mode must be one of {TIMESTAMP_MODES}, '
                              f'got {self.timestamp_mode!r}')
+        if isinstance(self.baud_rate, bool) or not isinstance(self.baud_rate, int) \
+                or not BAUD_RATE_RANGE[0] <= self.baud_rate <= BAUD_RATE_RANGE[1]:
+            raise ValueError(f'baud_rate must be an integer of {BAUD_RATE_RANGE[0]} to '
+                             f'{BAUD_RATE_RANGE[1]} bit/s, got {self.baud_rate!r}')
         if not (self.reconnect_period_s > 0 and self.read_timeout_s > 0):
             raise ValueError('reconnect_period_s and read_timeout_s must be positive')
         variances = np.asarray(self.pressure_variance_pa2, dtype=float)
@@ -99,12 +109,15 @@ class SerialLink:
         self._opened = 0
         self._port_errors = 0
         self._callback_errors = 0
+        self._reader_errors = 0
+        self._last_error_log = -math.inf
         self._last_stamp_ns = 0
         self._last_frame_monotonic = None
         self._withheld = {reason: np.zeros(len(SENSORS), dtype=np.int64)
                           for reason in ('board_flagged', 'out_of_range', 'stuck')}
         self._stuck_now = np.zeros(len(SENSORS), dtype=bool)
         self._imu_invalid = 0
+        self._imu_withheld = dict.fromkeys(('board_flagged', 'out_of_range'), 0)
 
     def start(self):
         """Start the reader thread (it opens the port)."""
@@ -136,7 +149,10 @@ class SerialLink:
                 'last_frame_age_s': age,
                 'stamp_restarts': self._smoother.restarts,
                 'callback_errors': self._callback_errors,
+                'reader_errors': self._reader_errors,
                 'imu_invalid_frames': self._imu_invalid,
+                **{f'imu_withheld_{reason}': count
+                   for reason, count in self._imu_withheld.items()},
                 'stuck_now': tuple(name for name, stuck in zip(SENSORS, self._stuck_now)
                                    if stuck),
                 **{f'withheld_{reason}': dict(zip(SENSORS, counts.tolist()))
@@ -145,20 +161,48 @@ class SerialLink:
 
     def _run(self):
         while not self._stop.is_set():
-            if self._serial is None and not self._open():
-                self._stop.wait(self.settings.reconnect_period_s)
-                continue
             try:
-                data = self._read()
-            except (serial.SerialException, OSError) as error:
-                self._lost(error)
-                continue
-            if data:
-                receive_ns = self._clock_ns()
-                with self._lock:
-                    frames = self._parser.feed(data)
-                for frame in frames:
+                self._step()
+            except Exception as error:  # noqa: B902 - no input may stop the reader
+                self._reader_failed(error)
+
+    def _step(self):
+        """Open the port if needed, or read once and deliver the frames completed."""
+        if self._serial is None and not self._open():
+            self._stop.wait(self.settings.reconnect_period_s)
+            return
+        try:
+            data = self._read()
+        except (serial.SerialException, OSError) as error:
+            self._lost(error)
+            return
+        if data:
+            receive_ns = self._clock_ns()
+            with self._lock:
+                frames = self._parser.feed(data)
+            for frame in frames:
+                try:
                     self._deliver(frame, receive_ns)
+                except Exception as error:  # noqa: B902 - the next frame may be good
+                    self._reader_failed(error)
+
+    def _reader_failed(self, error):
+        """
+        Count and log an unexpected error inside the reader, which then goes on.
+
+        A bug or an input nobody foresaw must cost one frame, not the thread: the first
+        error is logged, later ones at most every ``ERROR_LOG_PERIOD_S``, all counted
+        in ``reader_errors``.
+        """
+        now = time.monotonic()
+        with self._lock:
+            self._reader_errors += 1
+            count = self._reader_errors
+            due = now - self._last_error_log >= ERROR_LOG_PERIOD_S
+            if due:
+                self._last_error_log = now
+        if due:
+            self._log('error', f'serial reader error #{count} ({error!r}); reading goes on')
 
     def _read(self):
         """
@@ -183,7 +227,7 @@ class SerialLink:
                                  timeout=self.settings.read_timeout_s)
             # Bytes queued before we listened are stale: their receive time says nothing.
             port.reset_input_buffer()
-        except (serial.SerialException, OSError, ValueError) as error:
+        except Exception as error:  # noqa: B902 - pyserial and termios raise many kinds
             if self._state != PORT_WAITING:
                 self._log('warn', f'serial port {self.settings.port} unavailable ({error}); '
                                   f'retrying every {self.settings.reconnect_period_s} s')
@@ -225,6 +269,8 @@ class SerialLink:
                 counts += getattr(readings, reason)
             self._stuck_now = readings.stuck
             self._imu_invalid += not readings.imu_valid
+            self._imu_withheld['board_flagged'] += readings.imu_board_flagged
+            self._imu_withheld['out_of_range'] += readings.imu_out_of_range
             self._last_frame_monotonic = time.monotonic()
             if self.settings.timestamp_mode == 'smoothed':
                 stamp_ns = self._smoother.stamp(receive_ns, frame.mcu_time_us)

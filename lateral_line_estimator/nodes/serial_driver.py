@@ -142,7 +142,8 @@ def driver_statuses(node_name, status, previous, now):
         then, before = previous
         rate_hz = (status['frames'] - before['frames']) / max(now - then, 1e-9)
         new_errors = sum(status[key] - before[key] for key in
-                         ('crc_errors', 'length_errors', 'version_errors', 'dropped_frames'))
+                         ('crc_errors', 'length_errors', 'version_errors', 'field_errors',
+                          'range_errors', 'dropped_frames', 'reader_errors'))
         new_withheld = _withheld_total(status) - _withheld_total(before)
     if status['port_state'] != PORT_OPEN:
         level, message = 'ERROR', f"port {status['port_state']}: {status['port_error']}"
@@ -155,14 +156,16 @@ def driver_statuses(node_name, status, previous, now):
     link_values = {'port': status['port'], 'port_state': status['port_state'],
                    'frame_rate_hz': rate_hz}
     link_values.update((key, status[key]) for key in (
-        'frames', 'crc_errors', 'length_errors', 'version_errors', 'resyncs',
-        'discarded_bytes', 'sequence_gaps', 'dropped_frames', 'sequence_resets',
-        'reconnects', 'port_errors', 'stamp_restarts', 'callback_errors'))
+        'frames', 'crc_errors', 'length_errors', 'version_errors', 'field_errors',
+        'range_errors', 'resyncs', 'discarded_bytes', 'sequence_gaps', 'dropped_frames',
+        'sequence_resets', 'reconnects', 'port_errors', 'stamp_restarts', 'callback_errors',
+        'reader_errors'))
     age = status['last_frame_age_s']
     link_values['last_frame_age_s'] = 'never' if age is None else age
 
-    sensor_values = {'stuck_now': ' '.join(status['stuck_now']) or 'none',
-                     'imu_invalid_frames': status['imu_invalid_frames']}
+    sensor_values = {key: status[key] for key in (
+        'imu_invalid_frames', 'imu_withheld_board_flagged', 'imu_withheld_out_of_range')}
+    sensor_values['stuck_now'] = ' '.join(status['stuck_now']) or 'none'
     for reason in WITHHELD_REASONS:
         sensor_values[f'withheld_{reason}'] = ' '.join(
             f'{name}:{count}' for name, count in status[f'withheld_{reason}'].items()
