@@ -20,10 +20,16 @@ import statistics
 from lateral_line_estimator.estimation.features import StreamFeatures
 from lateral_line_estimator.estimation.forest import ForestSet
 from lateral_line_estimator.estimation.frame_sync import SensorFrame
-from lateral_line_estimator.estimation.pretreatment import StreamPretreatment
+from lateral_line_estimator.estimation.pretreatment import accel_usable, StreamPretreatment
 from lateral_line_estimator.estimation.settings import AGGREGATIONS, DEFAULTS
 from lateral_line_estimator.layout import SENSORS, STATES
 import numpy as np
+
+#: What the window history records per sample: filled in for a lost frame, or measured
+#: with the IMU held from an earlier sample (0: measured).
+_LOST, _IMU_HELD = 2, 1
+#: Default largest fraction of a state's window that may be filled-in samples.
+MAX_FILLED_FRACTION = 0.3
 
 __all__ = ['Estimate', 'EstimateFlag', 'EstimateSet', 'OnlineEstimator', 'PredictionAggregator',
            'SensorFrame']
@@ -48,6 +54,10 @@ class EstimateFlag(enum.Flag):
     #: No frame arrived for longer than ``max_gap_s``: the stream stopped (a pulled
     #: cable, a stopped driver); see :meth:`OnlineEstimator.stream_lost`.
     NO_FRAMES = enum.auto()
+    #: More than ``max_filled_fraction`` of the samples in the state's window were
+    #: filled in (frames lost between stamps, or IMU samples withheld): the window no
+    #: longer holds enough measured data to trust.
+    LOST_FRAMES = enum.auto()
 
 
 @dataclass(frozen=True)
@@ -123,6 +133,14 @@ class PredictionAggregator:
         return value, math.sqrt(sum(self._variances) / count + spread)
 
 
+def _usable_imu(accel_mps2, gyro_radps):
+    """Return (accel, gyro) as arrays if the IMU sample is usable, else None."""
+    if not accel_usable(accel_mps2):
+        return None
+    gyro = np.asarray(gyro_radps, dtype=float)
+    return (np.asarray(accel_mps2, dtype=float), gyro) if np.isfinite(gyro).all() else None
+
+
 class OnlineEstimator:
     """
     Estimate every state of a model bundle from one frame at a time.
@@ -139,13 +157,24 @@ class OnlineEstimator:
     ``NOT_TARED`` until :meth:`request_tare`. A stamp more than
     ``max_gap_s`` (s) after the previous one (the stream stopped: a cable, a restarted
     driver) restarts the feature windows and aggregation, counted in :attr:`gaps`.
+
+    Windows are time, not frame counts: a shorter gap that holds missing sample periods
+    (lost or rejected frames: ``round(gap * rate_hz) - 1`` of them) is filled before
+    pretreatment and features, each missing sample linearly interpolated between the
+    frames on either side (pressures, and the IMU where both are usable). An IMU sample
+    that is not usable (non-finite rate, acceleration zero, absurd or non-finite:
+    ``pretreatment.accel_usable``) is withheld, counted in :attr:`imu_withheld`, and the
+    last usable one is held in its place. Filled samples are counted in
+    :attr:`filled_samples`; a state whose window (its features' window, at least the
+    smoothing window) holds more than ``max_filled_fraction`` filled samples is flagged
+    ``LOST_FRAMES``.
     """
 
     def __init__(self, bundle, states=None, aggregation=DEFAULTS.aggregation,
                  aggregation_samples=DEFAULTS.aggregation_samples, tare_samples=None,
                  hydrostatic_compensation=None, smoothing=None,
                  range_margin=DEFAULTS.range_margin, geometry=None, tare_at_start=True,
-                 max_gap_s=DEFAULTS.max_gap_s):
+                 max_gap_s=DEFAULTS.max_gap_s, max_filled_fraction=MAX_FILLED_FRACTION):
         states = tuple(bundle.models) if states is None or len(states) == 0 else tuple(states)
         missing = [state for state in states if state not in bundle.models]
         if missing:
@@ -158,6 +187,8 @@ class OnlineEstimator:
             raise ValueError(f'aggregation_samples must be >= 1, got {aggregation_samples}')
         if not range_margin >= 0:
             raise ValueError(f'range_margin must be >= 0, got {range_margin}')
+        if not 0 <= max_filled_fraction <= 1:
+            raise ValueError(f'max_filled_fraction must be in [0, 1], got {max_filled_fraction}')
         settings = bundle.pretreatment
         if smoothing is not None and smoothing != settings.smoothing:
             raise ValueError(f"smoothing {smoothing} conflicts with the bundle's "
@@ -212,6 +243,21 @@ class OnlineEstimator:
         #: Stream gaps longer than ``max_gap_s`` seen so far.
         self.gaps = 0
         self._last_stamp_ns = None
+        self._period_ns = 1e9 / settings.rate_hz
+        # Per state: the samples its estimate rests on, and how many may be filled in.
+        smoothing_samples = settings.smoothing.window_samples(settings.rate_hz)
+        self._window_samples = np.array([
+            max(model.features.window_samples(settings.rate_hz), smoothing_samples)
+            for model in self._models.values()])
+        self._allowed_filled = np.floor(max_filled_fraction * self._window_samples)
+        self._filled = deque(maxlen=int(self._window_samples.max()))
+        self._last_raw = None
+        self._held_imu = None
+        self._imu_outage = 0
+        #: Samples filled in so far: lost frames and withheld IMU samples.
+        self.filled_samples = 0
+        #: IMU samples withheld as not usable (their place held by the last usable one).
+        self.imu_withheld = 0
         #: The features (k,) each state was given in the last update (NaN when none).
         self.last_features = dict(zip(self.states, self._no_features))
         if tare_at_start:
@@ -239,6 +285,8 @@ class OnlineEstimator:
 
     def _restart_windows(self):
         self._features.reset()
+        self._filled.clear()
+        self._last_raw = None
         for aggregator in self._aggregators.values():
             aggregator.clear()
 
@@ -255,29 +303,92 @@ class OnlineEstimator:
 
     def update(self, frame):
         """Take one :class:`SensorFrame` and return the :class:`EstimateSet` for its stamp."""
-        if (self._last_stamp_ns is not None
-                and frame.stamp_ns - self._last_stamp_ns > self.max_gap_ns):
-            self.gaps += 1
-            self._restart_windows()
+        if self._last_stamp_ns is not None:
+            gap_ns = frame.stamp_ns - self._last_stamp_ns
+            if gap_ns > self.max_gap_ns:
+                self.gaps += 1
+                self._restart_windows()
+            elif self._last_raw is not None:
+                self._fill(self._last_raw, frame, round(gap_ns / self._period_ns) - 1)
         self._last_stamp_ns = frame.stamp_ns
-        imu_present = np.isfinite(frame.accel_mps2).all() and np.isfinite(frame.gyro_radps).all()
         # The tare's last frame completes it and still returns nothing.
         taring = self.taring
-        hpv = self._pretreatment.push(frame.pressure_pa,
-                                      frame.accel_mps2 if imu_present else None)
+        hpv, imu, imu_present = self._step(frame.pressure_pa, frame.accel_mps2,
+                                           frame.gyro_radps, lost=False)
         if hpv is None:
             self.last_features = dict(zip(self.states, self._no_features))
             flag = EstimateFlag.TARING if taring else EstimateFlag.NOT_TARED
             return EstimateSet(frame.stamp_ns, dict.fromkeys(
                 self.states, Estimate(math.nan, math.nan, flag)))
-        imu = np.concatenate((frame.accel_mps2, frame.gyro_radps))
-        computed = self._features.push(hpv, imu)
-        vectors = [computed[spec] for spec in self._spec_of]
+        return EstimateSet(frame.stamp_ns, self._estimates(frame, hpv, imu, imu_present))
+
+    def _fill(self, previous, frame, missing):
+        """
+        Push ``missing`` samples between ``previous`` (pressure, accel, gyro) and ``frame``.
+
+        Each is the linear interpolation at its sample period; the IMU is interpolated
+        when both ends are usable, else the earlier end is held.
+        """
+        pressure, accel, gyro = previous
+        after = np.asarray(frame.pressure_pa, dtype=float)
+        imu_after = _usable_imu(frame.accel_mps2, frame.gyro_radps)
+        for k in range(1, missing + 1):
+            weight = k / (missing + 1)
+            if accel is not None and imu_after is not None:
+                imu = (accel + weight * (imu_after[0] - accel),
+                       gyro + weight * (imu_after[1] - gyro))
+            else:
+                imu = (accel, gyro)
+            self._step(pressure + weight * (after - pressure), *imu, lost=True)
+
+    def _step(self, pressure_pa, accel_mps2, gyro_radps, lost):
+        """
+        Push one sample through pretreatment and features; return (hpv, imu, imu_present).
+
+        ``lost`` says the sample is filled in for a lost frame. A sample whose IMU is not
+        usable gets the last usable one held in its place, for at most the attitude
+        filter's ``outage_samples`` in a row, and counts as filled for the states that
+        need the IMU; ``imu`` (6,) is what the features got (None: no IMU),
+        ``imu_present`` whether the sample's own IMU was usable.
+        """
+        pressure_pa = np.asarray(pressure_pa, dtype=float)
+        own = _usable_imu(accel_mps2, gyro_radps)
+        if own is not None:
+            self._imu_outage = 0
+            self._held_imu = own
+        else:
+            self.imu_withheld += not lost
+            self._imu_outage += 1
+            if self._imu_outage > self._pretreatment.attitude.outage_samples:
+                self._held_imu = None
+        accel, gyro = (None, None) if self._held_imu is None else self._held_imu
+        filled = _LOST if lost else _IMU_HELD if own is None and accel is not None else 0
+        self.filled_samples += bool(filled)
+        self._filled.append(filled)
+        self._last_raw = (pressure_pa, accel, gyro)
+        hpv = self._pretreatment.push(pressure_pa, accel)
+        imu = None if accel is None else np.concatenate((accel, gyro))
+        self._computed = None if hpv is None else self._features.push(hpv, imu)
+        return hpv, imu, own is not None
+
+    def _too_many_filled(self):
+        """Return per state whether its window holds more filled samples than allowed."""
+        codes = np.array(self._filled)[::-1]
+        ends = np.minimum(self._window_samples, len(codes)) - 1
+        lost = np.cumsum(codes == _LOST)[ends]
+        any_filled = np.cumsum(codes != 0)[ends]
+        return np.where(self._needs_imu, any_filled, lost) > self._allowed_filled
+
+    def _estimates(self, frame, hpv, imu, imu_present):
+        vectors = [self._computed[spec] for spec in self._spec_of]
         joined = np.concatenate([self._no_features[row] if vector is None else vector
                                  for row, vector in enumerate(vectors)])
         missing = (self._uses_sensor & np.isnan(frame.pressure_pa)).any(axis=1)
-        if not imu_present:
+        if imu is None or (self.settings.hydrostatic_compensation
+                           and not self._pretreatment.compensating):
+            # No usable IMU sample, nor a recent one to hold: no attitude either.
             missing |= self._needs_imu
+        lost = self._too_many_filled()
         missing |= ~np.logical_and.reduceat(np.isfinite(joined), self._starts)
         with np.errstate(invalid='ignore'):
             inside = np.logical_and.reduceat((joined >= self._low) & (joined <= self._high),
@@ -293,9 +404,12 @@ class OnlineEstimator:
             elif missing[row]:
                 self._aggregators[state].clear()
                 estimates[state] = Estimate(math.nan, math.nan, EstimateFlag.SENSOR_MISSING)
+            elif lost[row]:
+                self._aggregators[state].clear()
+                estimates[state] = Estimate(math.nan, math.nan, EstimateFlag.LOST_FRAMES)
             else:
                 value, spread = self._aggregators[state].push(float(means[row]),
                                                               float(stds[row]))
                 flag = EstimateFlag.NONE if inside[row] else EstimateFlag.OUT_OF_RANGE
                 estimates[state] = Estimate(value, spread, flag)
-        return EstimateSet(frame.stamp_ns, estimates)
+        return estimates

@@ -142,6 +142,21 @@ class StreamingSmoother:
 
 #: Standard gravity in m/s^2, the scale of the hydrostatic correction.
 STANDARD_GRAVITY_MPS2 = 9.80665
+#: Magnitudes of the specific force (m/s^2) an accelerometer sample may have to count as
+#: a gravity direction: 0.5 g to 2 g, the serial driver's rule (``driver.readings``) for
+#: frames from any source (bags, other drivers). A swimming robot never falls freely and
+#: its tail beat accelerates it far less than 1 g; a zero, saturated or non-finite
+#: sample says nothing about the attitude and is withheld.
+ACCEL_NORM_RANGE_MPS2 = (4.9, 19.6)
+
+
+def accel_usable(accel_mps2):
+    """Return True if ``accel_mps2`` (3,) m/s^2 is finite with a norm in the range above."""
+    if accel_mps2 is None:
+        return False
+    x, y, z = (float(value) for value in accel_mps2)
+    norm = math.sqrt(x * x + y * y + z * z)
+    return ACCEL_NORM_RANGE_MPS2[0] <= norm <= ACCEL_NORM_RANGE_MPS2[1]
 
 
 @dataclass(frozen=True)
@@ -242,11 +257,47 @@ class HydrostaticCompensator:
         return self.water_density_kgpm3 * STANDARD_GRAVITY_MPS2 * height_change
 
 
-def _low_pass_step(previous, sample, gain):
-    """Return the next first-order low-pass output; ``previous`` None starts at ``sample``."""
-    if previous is None:
-        return sample
-    return previous + gain * (sample - previous)
+class AttitudeFilter:
+    """
+    The gravity direction ``up`` (unit vector, body axes) low-passed from the accelerometer.
+
+    ``push(accel_mps2)`` takes one sample (m/s^2, or None when there is none) and
+    returns ``up`` or None. A sample that is not :func:`accel_usable` (zero, absurd,
+    non-finite) never enters the filter: it is withheld and counted in
+    :attr:`withheld`, and the last ``up`` is held in its place, which is right for a
+    posture that changes little in a few samples. After more than
+    ``outage_samples`` (``attitude_tau_s`` worth, at least 1) samples in a row without
+    a usable one, the held value is too old: ``push`` returns None, and the first usable
+    sample afterwards restarts the filter at its own direction, so the attitude is
+    valid again from that sample on. :meth:`reset` (a new tare) restarts it too.
+    """
+
+    def __init__(self, settings):
+        self._gain = settings.attitude_gain
+        self.outage_samples = max(1, math.ceil(settings.attitude_tau_s * settings.rate_hz))
+        self._up = None
+        self._missing = 0
+        #: Samples withheld as not usable (None does not count: no IMU is no fault).
+        self.withheld = 0
+
+    def reset(self):
+        """Forget the attitude: the next usable sample starts the filter."""
+        self._up = None
+        self._missing = 0
+
+    def push(self, accel_mps2):
+        """Add one sample (m/s^2 or None); return ``up`` (3,) or None (see the class)."""
+        if not accel_usable(accel_mps2):
+            self.withheld += accel_mps2 is not None
+            self._missing += 1
+            if self._missing > self.outage_samples:
+                self._up = None
+            return self._up
+        self._missing = 0
+        direction = _unit_vectors(np.asarray(accel_mps2, dtype=float))
+        self._up = direction if self._up is None else \
+            self._up + self._gain * (direction - self._up)
+        return self._up
 
 
 class StreamPretreatment:
@@ -267,10 +318,11 @@ class StreamPretreatment:
         self._compensator = HydrostaticCompensator(geometry, settings.water_density_kgpm3) \
             if settings.hydrostatic_compensation else None
         self._smoother = StreamingSmoother(settings.rate_hz, settings.smoothing)
-        self._up = None
+        self.attitude = AttitudeFilter(settings)
         self._tare_frames = None
         self._tare_pa = None
         self._up_tare = None
+        self._compensating = False
 
     @property
     def tared(self):
@@ -283,17 +335,26 @@ class StreamPretreatment:
         return self._tare_frames is not None
 
     def start_tare(self):
-        """Begin a tare over the next ``tare_samples`` frames (the water must be still)."""
+        """
+        Begin a tare over the next ``tare_samples`` frames (the water must be still).
+
+        The attitude filter restarts too: the tare posture is measured afresh.
+        """
         self._tare_frames = []
+        self.attitude.reset()
+
+    @property
+    def compensating(self):
+        """Return True if the last HPV was corrected for the posture (an ``up`` existed)."""
+        return self._compensating
 
     def push(self, pressure_pa, accel_mps2=None):
         """Add one frame; return the smoothed HPVs (9,) in Pa or None (see the class)."""
         pressure_pa = np.asarray(pressure_pa, dtype=float)
         up = None
-        if self._compensator is not None and accel_mps2 is not None:
-            self._up = _low_pass_step(self._up, _unit_vectors(np.asarray(accel_mps2, float)),
-                                      self.settings.attitude_gain)
-            up = self._up
+        if self._compensator is not None:
+            up = self.attitude.push(accel_mps2)
+        self._compensating = up is not None and self._up_tare is not None
         if self._tare_frames is not None:
             self._tare_frames.append((pressure_pa, accel_mps2, up))
             if len(self._tare_frames) == self.settings.tare_samples:
@@ -306,10 +367,8 @@ class StreamPretreatment:
     def _finish_tare(self):
         frames, self._tare_frames = self._tare_frames, None
         self._tare_pa = tare_reference(np.stack([frame[0] for frame in frames]))
-        self._up_tare = None
-        if self._compensator is not None and all(frame[1] is not None for frame in frames):
-            still_accel = np.stack([np.asarray(frame[1], float) for frame in frames])
-            self._up_tare = _unit_vectors(still_accel.mean(axis=0))
+        self._up_tare = _tare_up([frame[1] for frame in frames]) \
+            if self._compensator is not None else None
         self._smoother.reset()
         for pressure_pa, _, up in frames:
             self._smoother.push(self._hpv(pressure_pa, up))
@@ -319,6 +378,16 @@ class StreamPretreatment:
         if self._up_tare is not None and up is not None:
             hpv = hpv + self._compensator.correction(up, self._up_tare)
         return hpv
+
+
+def _tare_up(still_accel):
+    """
+    Return the tare posture's ``up`` from the still-water accelerometer samples, or None.
+
+    The mean of the usable samples (:func:`accel_usable`), None when there is none.
+    """
+    usable = [np.asarray(accel, dtype=float) for accel in still_accel if accel_usable(accel)]
+    return _unit_vectors(np.stack(usable).mean(axis=0)) if usable else None
 
 
 def pretreat_recording(pressure_pa, accel_mps2, settings=PretreatmentSettings(),
@@ -346,14 +415,20 @@ def pretreat_recording(pressure_pa, accel_mps2, settings=PretreatmentSettings(),
         if accel_mps2.shape != (len(pressure_pa), 3):
             raise ValueError(f'accel_mps2 must be ({len(pressure_pa)}, 3), got '
                              f'{accel_mps2.shape}')
-        directions = _unit_vectors(accel_mps2)
-        up = np.empty_like(directions)
-        previous = None
-        for t, direction in enumerate(directions):
-            previous = up[t] = _low_pass_step(previous, direction, settings.attitude_gain)
-        up_tare = _unit_vectors(accel_mps2[start:stop].mean(axis=0))
-        compensator = HydrostaticCompensator(geometry, settings.water_density_kgpm3)
-        hpv = hpv + compensator.correction(up, up_tare)
+        attitude = AttitudeFilter(settings)
+        up = np.full_like(accel_mps2, np.nan)
+        for t, accel in enumerate(accel_mps2):
+            if t == start:
+                attitude.reset()  # as StreamPretreatment.start_tare does
+            direction = attitude.push(accel)
+            if direction is not None:
+                up[t] = direction
+        up_tare = _tare_up(accel_mps2[start:stop])
+        if up_tare is not None:
+            compensator = HydrostaticCompensator(geometry, settings.water_density_kgpm3)
+            correction = compensator.correction(up, up_tare)
+            # Rows without an attitude stay uncorrected, as the stream leaves them.
+            hpv = hpv + np.where(np.isfinite(correction), correction, 0.0)
     out = np.full_like(hpv, np.nan)
     out[stop:] = smooth_causal(hpv[start:], settings.rate_hz, settings.smoothing)[stop - start:]
     return out

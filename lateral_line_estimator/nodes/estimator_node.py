@@ -175,6 +175,8 @@ class EstimatorNode(Node):
             'frames_dropped': counts.dropped,
             'late_messages': counts.late_messages,
             'stream_gaps': self.estimator.gaps,
+            'samples_filled': self.estimator.filled_samples,
+            'imu_withheld': self.estimator.imu_withheld,
             'sensors_withheld': ' '.join(self.sync.withheld_sensors) or 'none',
             'update_latency_median_ms': statistics.median(latencies_ms) if latencies_ms
             else 'n/a',

@@ -124,12 +124,19 @@ def test_a_missing_sensor_flags_only_the_states_that_use_it(bundle, recording):
 def test_a_missing_imu_flags_every_state_while_the_attitude_correction_is_on(
         bundle, recording):
     frames = frames_of(recording)
-    no_imu = [dataclasses.replace(f, accel_mps2=np.full(3, np.nan), gyro_radps=np.full(3, np.nan))
-              for f in frames[300:310]]
     corrected = OnlineEstimator(bundle)
+    # An outage up to attitude_tau_s is bridged by the last usable sample; beyond it
+    # there is no attitude, and every state needs one.
+    outage = corrected._pretreatment.attitude.outage_samples
+    no_imu = [dataclasses.replace(f, accel_mps2=np.full(3, np.nan), gyro_radps=np.full(3, np.nan))
+              for f in frames[300:300 + outage + 10]]
     run(corrected, frames[:300])
-    assert all(e.flags == EstimateFlag.SENSOR_MISSING for r in run(corrected, no_imu)
+    results = run(corrected, no_imu)
+    assert not any(e.flags & EstimateFlag.SENSOR_MISSING for r in results[:outage]
+                   for e in r.estimates.values())
+    assert all(e.flags == EstimateFlag.SENSOR_MISSING for r in results[outage:]
                for e in r.estimates.values())
+    assert corrected.imu_withheld == len(no_imu)
     uncorrected = OnlineEstimator(bundle, hydrostatic_compensation=False)
     run(uncorrected, frames[:300])
     assert all(r.estimates['alpha'].valid for r in run(uncorrected, no_imu))
