@@ -15,11 +15,12 @@ from pathlib import Path
 from lateral_line_estimator.analysis.selection import sensor_selection
 from lateral_line_estimator.estimation.features import DEFAULT_WINDOW_S, FEATURE_SETS, FeatureSpec
 from lateral_line_estimator.layout import STATES
-from lateral_line_estimator.offline.bundle_writer import write_bundle
+from lateral_line_estimator.offline.bundle_writer import check_destination, write_bundle
 from lateral_line_estimator.offline.datasets import read_dataset
-from lateral_line_estimator.offline.samples import pretreatment_of
+from lateral_line_estimator.offline.samples import metadata_path, pretreatment_of
 from lateral_line_estimator.offline.training import (ALGORITHMS, best_state_model, dataset_info,
                                                      ForestSettings, state_file)
+import numpy as np
 from tqdm import tqdm
 
 
@@ -93,7 +94,11 @@ def register(subparsers):
         description=__doc__.strip().splitlines()[1])
     parser.add_argument('--data', required=True, type=Path,
                         help='dataset directory (<state>.csv files, pretreatment.json)')
-    parser.add_argument('--out', required=True, type=Path, help='bundle directory to write')
+    parser.add_argument('--out', required=True, type=Path,
+                        help='bundle directory to write; refused if it exists and is not '
+                             'empty, unless --force')
+    parser.add_argument('--force', action='store_true',
+                        help='replace a non-empty --out whole (its other states are lost)')
     parser.add_argument('--states', nargs='+', choices=STATES, default=list(STATES),
                         metavar='STATE', help=f'states to train (default: all of {STATES})')
     parser.add_argument('--protocol', choices=('study', 'joint'), default='study',
@@ -162,6 +167,7 @@ def run(args):
     forest = ForestSettings(n_estimators=args.n_estimators, max_leaf_nodes=args.max_leaf_nodes,
                             max_depth=args.max_depth, min_samples_leaf=args.min_samples_leaf,
                             algorithm=args.forest, max_features=args.max_features)
+    check_destination(args.out, args.force)  # before hours of training, not after
     models = {}
     pretreatment = metadata = None
     joint = read_dataset(args.data / 'joint.csv') if args.protocol == 'joint' else None
@@ -169,7 +175,12 @@ def run(args):
         dataset = joint if joint is not None else read_dataset(state_file(args.data, state))
         path = dataset.path
         if pretreatment is None:
-            pretreatment, metadata = pretreatment_of(dataset.metadata), dataset.metadata
+            pretreatment = pretreatment_of(dataset.metadata, metadata_path(dataset))
+            metadata = dataset.metadata
+        incomplete = int((~np.isfinite(dataset.hpv).all(axis=1)).sum())
+        if incomplete:
+            tqdm.write(f'train: {path}: {incomplete} of {len(dataset)} rows hold NaN or '
+                       'infinite pressures; their feature rows are left out of training')
         candidates = []
         for feature_set, window_s in specs[state]:
             sensors, selection = chosen[state, feature_set]
@@ -177,6 +188,7 @@ def run(args):
         models[state] = best_state_model(
             dataset, state, candidates, forest, random_state=args.seed, n_jobs=args.n_jobs,
             cv_splits=args.cv_splits, dataset_name=path.name, report=tqdm.write)
-    write_bundle(args.out, models, pretreatment, dataset_info(args.data, metadata))
+    write_bundle(args.out, models, pretreatment, dataset_info(args.data, metadata),
+                 replace=args.force)
     print(f'wrote {args.out}/manifest.json and {len(models)} forest file(s)')
     return 0

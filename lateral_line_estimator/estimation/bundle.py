@@ -7,9 +7,14 @@ M_r, window), training ranges, metrics, forest limits, software versions and the
 of the state's file; bundle-wide, the pretreatment settings (the estimator runs one
 pretreatment stream), the dataset and whether it was simulated. Each ``.npz`` holds the
 forest's plain arrays (:meth:`PackedForest.to_arrays`, keys prefixed ``forest_``) and
-the training range of each feature. :func:`load_bundle` checks all of it and raises
-:class:`BundleError` naming the file and the problem. docs/model_bundle.md documents
-every field; training writes bundles with ``offline.bundle_writer.write_bundle``.
+the training range of each feature; ``manifest.sha256`` the SHA-256 of
+``manifest.json`` in ``sha256sum`` format. :func:`load_bundle` checks all of it and
+raises :class:`BundleError` naming the file and the problem: sizes are capped before
+anything is read, only regular files (no symbolic links, no devices) and only the
+expected ``.npz`` members are read, each member's declared shape is checked against
+its size before it is allocated, every manifest field's type and range is checked, and
+the forests' leaves must lie in the state's training range. docs/model_bundle.md
+documents every field; training writes bundles with ``offline.bundle_writer.write_bundle``.
 """
 
 from dataclasses import dataclass, field
@@ -17,11 +22,13 @@ import hashlib
 import io
 import json
 import math
+import os
 from pathlib import Path
+import stat
 import zipfile
 
 from lateral_line_estimator.estimation.features import FeatureSpec
-from lateral_line_estimator.estimation.forest import PackedForest
+from lateral_line_estimator.estimation.forest import COUNTS, NODE_ARRAYS, PackedForest
 from lateral_line_estimator.estimation.pretreatment import PretreatmentSettings
 from lateral_line_estimator.layout import SENSORS, STATE_SPECS, STATES
 import numpy as np
@@ -31,7 +38,23 @@ FORMAT_VERSION = 1
 #: Value of the manifest's ``format`` field.
 FORMAT_NAME = 'lateral_line_estimator model bundle'
 MANIFEST_NAME = 'manifest.json'
+#: The manifest's own checksum: ``<sha256 hex>  manifest.json``, as ``sha256sum`` writes.
+MANIFEST_CHECKSUM_NAME = 'manifest.sha256'
 FOREST_PREFIX = 'forest_'
+#: The arrays a state file holds; any other member is refused unread.
+STATE_ARRAYS = frozenset((*(FOREST_PREFIX + name for name in (*NODE_ARRAYS, 'roots', *COUNTS)),
+                          'feature_min', 'feature_max'))
+#: Size caps, bytes. The shipped bundles are far below (manifest 62 KB, largest state file
+#: 1.7 MB, 11.5 MB in all); the caps leave room for fully grown 500-tree forests (about
+#: 100 MB each) and stop a crafted or careless file from exhausting the robot's memory.
+MAX_MANIFEST_BYTES = 8 * 2 ** 20
+MAX_STATE_FILE_BYTES = 512 * 2 ** 20
+MAX_ARRAY_BYTES = 512 * 2 ** 20
+MAX_BUNDLE_ARRAY_BYTES = 2 * 2 ** 30
+#: Deepest nesting of objects and lists the manifest may have (the shipped ones: 8).
+MAX_MANIFEST_DEPTH = 32
+#: Where a state's training range may lie, per unit: beyond these no flume goes.
+PLAUSIBLE_STATE_RANGE = {'m': (-10.0, 10.0), 'rad': (-math.pi, math.pi), 'Hz': (0.0, 100.0)}
 
 
 class BundleError(ValueError):
@@ -110,17 +133,73 @@ class _Checker:
         return value
 
 
+def _read_capped(check, file_path, cap, missing):
+    """
+    Return the bytes of regular file ``file_path``, at most ``cap``; else fail.
+
+    A symbolic link (one to /dev/zero reads for ever), a device or a FIFO is refused
+    before it is opened, and the file is opened without following links.
+    """
+    try:
+        info = os.lstat(file_path)
+    except FileNotFoundError:
+        check.fail(missing)
+    except OSError as error:
+        check.fail(f'unreadable: {error}')
+    check.require(not stat.S_ISLNK(info.st_mode),
+                  'is a symbolic link; bundle files must be regular files')
+    check.require(stat.S_ISREG(info.st_mode), 'is not a regular file')
+    check.require(info.st_size <= cap, f'{info.st_size} bytes, more than the {cap} allowed')
+    try:
+        descriptor = os.open(file_path, os.O_RDONLY | getattr(os, 'O_NOFOLLOW', 0))
+        with os.fdopen(descriptor, 'rb') as stream:
+            data = stream.read(cap + 1)
+    except OSError as error:
+        check.fail(f'unreadable: {error}')
+    check.require(len(data) <= cap, f'more than the {cap} bytes allowed')
+    return data
+
+
+def _depth(value):
+    """Return the nesting depth of a JSON value (0 for a scalar), iteratively."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, level = stack.pop()
+        if isinstance(item, (dict, list)):
+            level += 1
+            deepest = max(deepest, level)
+            stack.extend((child, level) for child in
+                         (item.values() if isinstance(item, dict) else item))
+    return deepest
+
+
 def _read_manifest(path):
     manifest_path = path / MANIFEST_NAME
     check = _Checker(manifest_path)
+    data = _read_capped(check, manifest_path, MAX_MANIFEST_BYTES,
+                        'missing: not a model bundle directory')
+    checksum_path = path / MANIFEST_CHECKSUM_NAME
+    recorded = _read_capped(
+        _Checker(checksum_path), checksum_path, 1024,
+        f'missing: the manifest has no checksum (write it with `sha256sum {MANIFEST_NAME} > '
+        f'{MANIFEST_CHECKSUM_NAME}` in the bundle once the manifest is checked)').split()
+    _Checker(checksum_path).require(
+        len(recorded) == 2 and recorded[1] == MANIFEST_NAME.encode(),
+        f'must read "<sha256 hex>  {MANIFEST_NAME}"')
+    digest = sha256_hex(data)
+    check.require(recorded[0] == digest.encode(),
+                  f'checksum mismatch: SHA-256 {digest}, {MANIFEST_CHECKSUM_NAME} says '
+                  f'{recorded[0][:64].decode("ascii", "replace")}')
     try:
-        manifest = json.loads(manifest_path.read_text())
-    except FileNotFoundError:
-        check.fail('missing: not a model bundle directory')
-    except (OSError, UnicodeDecodeError) as error:
+        manifest = json.loads(data.decode('utf-8'))
+    except UnicodeDecodeError as error:
         check.fail(f'unreadable: {error}')
     except json.JSONDecodeError as error:
         check.fail(f'malformed JSON: {error}')
+    except RecursionError:
+        check.fail(f'nested deeper than the {MAX_MANIFEST_DEPTH} levels allowed')
+    check.require(_depth(manifest) <= MAX_MANIFEST_DEPTH,
+                  f'nested deeper than the {MAX_MANIFEST_DEPTH} levels allowed')
     check.require(isinstance(manifest, dict), 'the manifest must be a JSON object')
     check.require(manifest.get('format') == FORMAT_NAME,
                   f'format is {manifest.get("format")!r}, expected {FORMAT_NAME!r}')
@@ -129,6 +208,9 @@ def _read_manifest(path):
                   f'unknown format version {version!r}; this loader reads {FORMAT_VERSION}')
     check.get(manifest, 'simulated', bool, 'manifest')
     check.get(manifest, 'states', dict, 'manifest')
+    for key, kind in (('created_utc', str), ('software', dict), ('dataset', dict)):
+        if key in manifest:
+            check.get(manifest, key, kind, 'manifest')
     try:
         pretreatment = PretreatmentSettings.from_dict(
             check.get(manifest, 'pretreatment', dict, 'manifest'))
@@ -147,32 +229,76 @@ def _float_list(check, entry, key, length, where):
     return np.array(values, dtype=float)
 
 
-def _load_npz(file_path, expected_sha256):
+def _npz_members(check, archive, budget):
+    """
+    Return the .npz's members {array name: ZipInfo} after checking names and sizes.
+
+    Only :data:`STATE_ARRAYS` may be there (an unexpected member is never read), each
+    once, each at most :data:`MAX_ARRAY_BYTES` uncompressed, and all together within
+    what is left of the bundle's ``budget`` (bytes, a one-item list it decreases).
+    """
+    members = {}
+    for info in archive.infolist():
+        name = info.filename[:-4] if info.filename.endswith('.npy') else info.filename
+        check.require(name in STATE_ARRAYS, f'unexpected member {info.filename!r} (only the '
+                                            'forest arrays and feature ranges are read)')
+        check.require(name not in members, f'member {info.filename!r} appears twice')
+        check.require(info.file_size <= MAX_ARRAY_BYTES,
+                      f'member {info.filename!r} unpacks to {info.file_size} bytes, more than '
+                      f'the {MAX_ARRAY_BYTES} allowed')
+        members[name] = info
+    total = sum(info.file_size for info in members.values())
+    check.require(total <= budget[0], f'its arrays unpack to {total} bytes, more than the '
+                                      f'{budget[0]} left of the bundle cap '
+                                      f'{MAX_BUNDLE_ARRAY_BYTES}')
+    budget[0] -= total
+    return members
+
+
+def _read_member(check, archive, name, info):
+    """Return one member's array; its header must declare no more data than it holds."""
+    with archive.open(info) as stream:
+        version = np.lib.format.read_magic(stream)
+        check.require(version in ((1, 0), (2, 0)), f'array {name!r}: npy format {version}')
+        header = np.lib.format.read_array_header_1_0 if version == (1, 0) \
+            else np.lib.format.read_array_header_2_0
+        shape, _, dtype = header(stream)
+        check.require(not dtype.hasobject, f'not a plain-array .npz (pickled objects are '
+                                           f'refused): array {name!r} holds Python objects')
+        check.require(dtype.kind in 'biuf',
+                      f'array {name!r} has dtype {dtype}; only numeric arrays are allowed')
+        declared = math.prod(shape) * dtype.itemsize
+        check.require(declared <= info.file_size,
+                      f'array {name!r} declares shape {shape} ({declared} bytes) in a member '
+                      f'of {info.file_size} bytes')
+    with archive.open(info) as stream:
+        return np.lib.format.read_array(stream, allow_pickle=False)
+
+
+def _load_npz(file_path, expected_sha256, budget):
     check = _Checker(file_path)
-    try:
-        data = file_path.read_bytes()
-    except FileNotFoundError:
-        check.fail('missing state file')
-    except OSError as error:
-        check.fail(f'unreadable: {error}')
+    data = _read_capped(check, file_path, MAX_STATE_FILE_BYTES, 'missing state file')
     # The checksum is verified before the bytes are parsed at all.
     digest = sha256_hex(data)
     check.require(digest == expected_sha256,
                   f'checksum mismatch: SHA-256 {digest}, manifest says {expected_sha256}')
     try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-            arrays = {key: npz[key] for key in npz.files}
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError, KeyError) as error:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            members = _npz_members(check, archive, budget)
+            arrays = {name: _read_member(check, archive, name, info)
+                      for name, info in members.items()}
+    except (ValueError, OSError, zipfile.BadZipFile, EOFError, KeyError,
+            NotImplementedError) as error:
+        if isinstance(error, BundleError):
+            raise
         check.fail(f'not a plain-array .npz (pickled objects are refused): {error}')
     for key, array in arrays.items():
-        check.require(array.dtype.kind in 'biuf',
-                      f'array {key!r} has dtype {array.dtype}; only numeric arrays are allowed')
         check.require(array.dtype.kind != 'f' or np.isfinite(array).all(),
                       f'array {key!r} holds NaN or infinite values')
     return arrays, check
 
 
-def _load_state(path, state, entry, available_sensors, manifest_check):
+def _load_state(path, state, entry, available_sensors, manifest_check, budget):
     where = f'states.{state}'
     manifest_check.require(isinstance(entry, dict), f'{where} must be an object')
     file_name = manifest_check.get(entry, 'file', str, where)
@@ -193,10 +319,18 @@ def _load_state(path, state, entry, available_sensors, manifest_check):
     feature_max = _float_list(manifest_check, entry, 'feature_max', spec.n_features, where)
     state_min = manifest_check.get(entry, 'state_min', (int, float), where)
     state_max = manifest_check.get(entry, 'state_max', (int, float), where)
+    low, high = PLAUSIBLE_STATE_RANGE[unit]
     manifest_check.require(math.isfinite(state_min) and math.isfinite(state_max)
-                           and state_min <= state_max,
-                           f'{where}: bad state range [{state_min}, {state_max}]')
-    arrays, check = _load_npz(path / file_name, manifest_check.get(entry, 'sha256', str, where))
+                           and low <= state_min <= state_max <= high,
+                           f'{where}: bad state range [{state_min}, {state_max}] (must lie in '
+                           f'[{low}, {high}] {unit})')
+    for key in ('metrics', 'hyperparameters', 'selection', 'dataset'):
+        if key in entry:
+            manifest_check.get(entry, key, dict, where)
+    if 'description' in entry:
+        manifest_check.get(entry, 'description', str, where)
+    arrays, check = _load_npz(path / file_name, manifest_check.get(entry, 'sha256', str, where),
+                              budget)
     for key, expected in (('feature_min', feature_min), ('feature_max', feature_max)):
         check.require(key in arrays, f'no array {key!r}')
         check.require(np.array_equal(arrays[key], expected),
@@ -208,6 +342,15 @@ def _load_state(path, state, entry, available_sensors, manifest_check):
     check.require(forest.n_features == spec.n_features,
                   f'the forest takes {forest.n_features} features, the spec names '
                   f'{spec.n_features} ({list(spec.names)})')
+    # A leaf is a mean of training targets: outside their range it is no estimate.
+    nodes = np.arange(forest.n_nodes)
+    leaves = forest.value[(forest.left == nodes) & (forest.right == nodes)]
+    slack = 1e-9 * max(1.0, state_max - state_min)
+    outside = (leaves < state_min - slack) | (leaves > state_max + slack)
+    check.require(not outside.any(),
+                  f'{int(outside.sum())} leaf value(s) outside the state range '
+                  f'[{state_min}, {state_max}] {unit}, e.g. '
+                  f'{leaves[outside][:1].tolist()}')
     return StateModel(
         state=state, unit=unit, features=spec, forest=forest, feature_min=feature_min,
         feature_max=feature_max, state_min=float(state_min), state_max=float(state_max),
@@ -234,7 +377,9 @@ def load_bundle(path, states=None, available_sensors=SENSORS):
     for state in wanted:
         check.require(state in entries, f'no model for state {state!r}; the bundle has '
                                         f'{sorted(entries, key=STATES.index)}')
-    models = {state: _load_state(path, state, entries[state], tuple(available_sensors), check)
+    budget = [MAX_BUNDLE_ARRAY_BYTES]
+    models = {state: _load_state(path, state, entries[state], tuple(available_sensors), check,
+                                 budget)
               for state in wanted}
     return ModelBundle(path=path, manifest=manifest, pretreatment=pretreatment,
                        models=models, simulated=manifest['simulated'])

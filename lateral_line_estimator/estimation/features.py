@@ -38,6 +38,9 @@ import numpy as np
 FEATURE_SETS = ('sample', 'window', 'window+imu', 'pooled')
 #: Window length in s of window feature sets when a spec gives none.
 DEFAULT_WINDOW_S = 2.0
+#: Longest window, s: 30 tail beats at the slowest 0.5 Hz; a longer one would hold the
+#: robot's memory and every update's time hostage (a window of 1e9 s hangs the bench).
+MAX_WINDOW_S = 60.0
 #: What ``window+imu`` features assume: the IMU measures the follower alone.
 IMU_ASSUMPTION = (
     "roll, pitch and yaw rate are the follower's own, from its IMU: they stand for the "
@@ -79,8 +82,11 @@ class FeatureSpec:
     window_s: float = None
 
     def __post_init__(self):
+        if isinstance(self.sensors, str) or not all(isinstance(name, str)
+                                                    for name in self.sensors):
+            raise ValueError(f'sensors must be a list of sensor names, got {self.sensors!r}')
         object.__setattr__(self, 'sensors', tuple(self.sensors))
-        if self.feature_set not in FEATURE_SETS:
+        if not isinstance(self.feature_set, str) or self.feature_set not in FEATURE_SETS:
             raise ValueError(f'unknown feature set {self.feature_set!r}; known: '
                              f'{list(FEATURE_SETS)}')
         if not self.sensors:
@@ -97,9 +103,9 @@ class FeatureSpec:
         if self.window_s is None:
             object.__setattr__(self, 'window_s', DEFAULT_WINDOW_S)
         if isinstance(self.window_s, bool) or not isinstance(self.window_s, (int, float)) \
-                or not (self.window_s > 0 and math.isfinite(self.window_s)):
-            raise ValueError(f'window_s must be a positive number of seconds, got '
-                             f'{self.window_s!r}')
+                or not 0 < self.window_s <= MAX_WINDOW_S:
+            raise ValueError(f'window_s must be a number of seconds in (0, {MAX_WINDOW_S}], '
+                             f'got {self.window_s!r}')
         object.__setattr__(self, 'window_s', float(self.window_s))
 
     @property

@@ -15,6 +15,28 @@ import math
 import numpy as np
 
 
+def _check_number(name, value, low, high, unit, low_open=True):
+    """Raise ``ValueError`` unless ``value`` is a real number (not a bool) in the range."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    inside = number and (low < value if low_open else low <= value) and value <= high
+    if not inside:
+        bracket = '(' if low_open else '['
+        raise ValueError(f'{name} must be a number in {bracket}{low}, {high}] {unit}, '
+                         f'got {value!r}')
+
+
+#: Upper bounds of the settings, so that no file can ask for a pretreatment that
+#: exhausts the robot: sample rate (Hz; the board does at most 200), smoothing sigma (s)
+#: and width (sigmas), tare length (samples: 20 min at 200 Hz), attitude time constant (s).
+MAX_RATE_HZ = 1000.0
+MAX_SIGMA_S = 1.0
+MAX_WIDTH_SIGMAS = 10.0
+MAX_TARE_SAMPLES = 240_000
+MAX_ATTITUDE_TAU_S = 60.0
+#: Densities of water, kg/m^3: fresh water near freezing to brine.
+WATER_DENSITY_RANGE_KGPM3 = (900.0, 1300.0)
+
+
 @dataclass(frozen=True)
 class SmoothingSettings:
     """
@@ -28,10 +50,8 @@ class SmoothingSettings:
     width_sigmas: float = 3.0
 
     def __post_init__(self):
-        if not (self.sigma_s > 0 and math.isfinite(self.sigma_s)):
-            raise ValueError(f'sigma_s must be a positive number of seconds, got {self.sigma_s}')
-        if not (self.width_sigmas > 0 and math.isfinite(self.width_sigmas)):
-            raise ValueError(f'width_sigmas must be positive, got {self.width_sigmas}')
+        _check_number('sigma_s', self.sigma_s, 0, MAX_SIGMA_S, 's')
+        _check_number('width_sigmas', self.width_sigmas, 0, MAX_WIDTH_SIGMAS, 'sigmas')
 
     def weights(self, rate_hz):
         """Return the normalised weights; ``weights[k]`` multiplies sample ``t - k``."""
@@ -180,16 +200,20 @@ class PretreatmentSettings:
     water_density_kgpm3: float = 998.0
 
     def __post_init__(self):
-        if not (self.rate_hz > 0 and math.isfinite(self.rate_hz)):
-            raise ValueError(f'rate_hz must be a positive number of Hz, got {self.rate_hz}')
+        _check_number('rate_hz', self.rate_hz, 0, MAX_RATE_HZ, 'Hz')
+        if not isinstance(self.smoothing, SmoothingSettings):
+            raise ValueError(f'smoothing must be SmoothingSettings, got {self.smoothing!r}')
         if isinstance(self.tare_samples, bool) or not isinstance(self.tare_samples, int) \
-                or self.tare_samples < 1:
-            raise ValueError(f'tare_samples must be a positive integer, got {self.tare_samples}')
-        if not (self.attitude_tau_s >= 0 and math.isfinite(self.attitude_tau_s)):
-            raise ValueError(f'attitude_tau_s must be >= 0 s, got {self.attitude_tau_s}')
-        if not (self.water_density_kgpm3 > 0 and math.isfinite(self.water_density_kgpm3)):
-            raise ValueError('water_density_kgpm3 must be positive, got '
-                             f'{self.water_density_kgpm3}')
+                or not 1 <= self.tare_samples <= MAX_TARE_SAMPLES:
+            raise ValueError(f'tare_samples must be an integer of 1 to {MAX_TARE_SAMPLES}, '
+                             f'got {self.tare_samples!r}')
+        if not isinstance(self.hydrostatic_compensation, bool):
+            raise ValueError('hydrostatic_compensation must be true or false, got '
+                             f'{self.hydrostatic_compensation!r}')
+        _check_number('attitude_tau_s', self.attitude_tau_s, 0, MAX_ATTITUDE_TAU_S, 's',
+                      low_open=False)
+        _check_number('water_density_kgpm3', self.water_density_kgpm3,
+                      *WATER_DENSITY_RANGE_KGPM3, 'kg/m^3', low_open=False)
 
     @property
     def attitude_gain(self):
@@ -208,6 +232,8 @@ class PretreatmentSettings:
         """Inverse of :meth:`to_dict`; unknown keys raise ``TypeError``."""
         data = dict(data)
         if 'smoothing' in data:
+            if not isinstance(data['smoothing'], dict):
+                raise ValueError(f"smoothing must be an object, got {data['smoothing']!r}")
             data['smoothing'] = SmoothingSettings.from_dict(data['smoothing'])
         return cls(**data)
 

@@ -21,7 +21,7 @@ from lateral_line_estimator.layout import RELATIVE_STATES_LABELS, SENSOR_TOPICS,
 import numpy as np
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
-from rosbags.rosbag2 import (CompressionFormat, CompressionMode, Reader, ReaderError,
+from rosbags.rosbag2 import (CompressionFormat, CompressionMode, Reader,
                              StoragePlugin, Writer, WriterError)
 from rosbags.typesys import get_typestore, Stores
 
@@ -193,15 +193,16 @@ class BagReader:
         self._requested_namespace = namespace
         try:
             self._reader = Reader(path)
-        except ReaderError as error:
-            raise ValueError(f'{path}: not a readable rosbag2 bag: {error}') from None
+        except Exception as error:  # noqa: B902 - a corrupted metadata file raises any kind
+            raise ValueError(f'{path}: not a readable rosbag2 bag: {_reason(error)}') from None
 
     def __enter__(self):
         """Open the bag and resolve the namespace."""
         try:
             self._reader.open()
-        except ReaderError as error:
-            raise ValueError(f'{self.path}: not a readable rosbag2 bag: {error}') from None
+        except Exception as error:  # noqa: B902 - a corrupted summary raises any kind
+            raise ValueError(f'{self.path}: not a readable rosbag2 bag: {_reason(error)}') \
+                from None
         names = [connection.topic for connection in self._reader.connections]
         try:
             self.namespace = (detect_namespace(names) if self._requested_namespace is None
@@ -249,7 +250,17 @@ class BagReader:
                        if topics is None or connection.topic in topics]
         if not connections:
             return
-        for connection, log_time_ns, data in self._reader.messages(connections=connections):
+        count = 0
+        messages = self._reader.messages(connections=connections)
+        while True:
+            try:
+                connection, log_time_ns, data = next(messages)
+            except StopIteration:
+                return
+            except Exception as error:  # noqa: B902 - corrupted chunks raise any kind
+                raise ValueError(f'{self.path}: corrupted bag data after {count} messages: '
+                                 f'{_reason(error)}') from None
+            count += 1
             yield connection.topic, connection.msgtype, log_time_ns, data
 
     def lateral_line_messages(self):
@@ -265,21 +276,38 @@ class BagReader:
         wanted = {absolute_topic(self.namespace, topic): topic
                   for topic in (*sensors, IMU_TOPIC, GROUND_TRUTH_TOPIC, FLOW_ON_TOPIC)}
         for name, msgtype, log_ns, data in self.raw_messages(set(wanted) & set(self.topics)):
-            topic = wanted[name]
-            if topic in sensors and msgtype == FLUID_PRESSURE:
-                message = TYPESTORE.deserialize_cdr(data, msgtype)
-                yield ('pressure', log_ns, sensors[topic], _stamp_ns(message.header),
-                       float(message.fluid_pressure))
-            elif topic == IMU_TOPIC and msgtype == IMU:
-                message = TYPESTORE.deserialize_cdr(data, msgtype)
-                accel, gyro = message.linear_acceleration, message.angular_velocity
-                yield ('imu', log_ns, _stamp_ns(message.header),
-                       np.array([accel.x, accel.y, accel.z]), np.array([gyro.x, gyro.y, gyro.z]))
-            elif topic == GROUND_TRUTH_TOPIC and msgtype == FLOAT64_MULTI_ARRAY:
-                values, stds = decode_relative_states(TYPESTORE.deserialize_cdr(data, msgtype))
-                yield 'truth', log_ns, values, stds
-            elif topic == FLOW_ON_TOPIC and msgtype == BOOL:
-                yield 'flow_on', log_ns, bool(TYPESTORE.deserialize_cdr(data, msgtype).data)
+            try:
+                decoded = self._decoded(wanted[name], sensors, msgtype, log_ns, data)
+            except Exception as error:  # noqa: B902 - the CDR decoder raises any kind
+                raise ValueError(f'{self.path}: undecodable {msgtype} message on {name} at '
+                                 f'{log_ns} ns: {_reason(error)}') from None
+            if decoded is not None:
+                yield decoded
+
+    @staticmethod
+    def _decoded(topic, sensors, msgtype, log_ns, data):
+        """Return one lateral line message as the tuple of :meth:`lateral_line_messages`."""
+        if topic in sensors and msgtype == FLUID_PRESSURE:
+            message = TYPESTORE.deserialize_cdr(data, msgtype)
+            return ('pressure', log_ns, sensors[topic], _stamp_ns(message.header),
+                    float(message.fluid_pressure))
+        if topic == IMU_TOPIC and msgtype == IMU:
+            message = TYPESTORE.deserialize_cdr(data, msgtype)
+            accel, gyro = message.linear_acceleration, message.angular_velocity
+            return ('imu', log_ns, _stamp_ns(message.header),
+                    np.array([accel.x, accel.y, accel.z]), np.array([gyro.x, gyro.y, gyro.z]))
+        if topic == GROUND_TRUTH_TOPIC and msgtype == FLOAT64_MULTI_ARRAY:
+            values, stds = decode_relative_states(TYPESTORE.deserialize_cdr(data, msgtype))
+            return 'truth', log_ns, values, stds
+        if topic == FLOW_ON_TOPIC and msgtype == BOOL:
+            return 'flow_on', log_ns, bool(TYPESTORE.deserialize_cdr(data, msgtype).data)
+        return None
+
+
+def _reason(error):
+    """Return an exception as one short line: its type and the first line of its text."""
+    text = str(error).strip().splitlines()
+    return f'{type(error).__name__}: {text[0][:200]}' if text else type(error).__name__
 
 
 def _stamp_ns(header):

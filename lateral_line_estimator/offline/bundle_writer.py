@@ -3,17 +3,24 @@ Writing a model bundle: the forests trained offline, as the robot's ``load_bundl
 
 ``estimation.bundle`` defines the format and loads it on the robot; writing belongs to
 training, which records the software versions (scikit-learn among them) it ran with.
+A bundle is written whole into a temporary folder beside its destination and renamed
+into place, so no reader ever sees a half-written bundle and a failed run leaves the
+old one as it was; an existing non-empty destination is replaced only when asked.
 """
 
 import datetime
 import io
 import json
+import os
 from pathlib import Path
 import platform
+import shutil
+import tempfile
 
 from lateral_line_estimator import __version__
 from lateral_line_estimator.estimation.bundle import (FOREST_PREFIX, FORMAT_NAME, FORMAT_VERSION,
-                                                      MANIFEST_NAME, sha256_hex)
+                                                      MANIFEST_CHECKSUM_NAME, MANIFEST_NAME,
+                                                      sha256_hex)
 from lateral_line_estimator.layout import STATES
 import numpy as np
 import sklearn
@@ -47,13 +54,40 @@ def _state_entry(model, file_name, digest):
     }
 
 
-def write_bundle(path, models, pretreatment, dataset_info):
+def write_manifest_checksum(path):
+    """
+    Write ``path/manifest.sha256``: the SHA-256 of ``path/manifest.json``, sha256sum style.
+
+    ``sha256sum manifest.json > manifest.sha256`` in the bundle does the same.
+    """
+    path = Path(path)
+    digest = sha256_hex((path / MANIFEST_NAME).read_bytes())
+    (path / MANIFEST_CHECKSUM_NAME).write_text(f'{digest}  {MANIFEST_NAME}\n')
+
+
+def check_destination(path, replace=False):
+    """
+    Raise ``FileExistsError`` if a bundle may not be written to ``path``.
+
+    A file is never replaced; a non-empty directory only with ``replace``.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise FileExistsError(f'{path} exists and is not a directory')
+    if path.is_dir() and any(path.iterdir()) and not replace:
+        raise FileExistsError(f'{path} exists and is not empty: writing the bundle would '
+                              'lose what it holds (choose another folder, or --force to '
+                              'replace it whole)')
+
+
+def write_bundle(path, models, pretreatment, dataset_info, replace=False):
     """
     Write ``models`` ({state: StateModel}) as a bundle in directory ``path``.
 
     ``pretreatment`` is the bundle's :class:`PretreatmentSettings`; ``dataset_info`` a
-    JSON-able dict describing the training data, with a boolean ``simulated``. Returns
-    the manifest written.
+    JSON-able dict describing the training data, with a boolean ``simulated``. An
+    existing non-empty ``path`` raises ``FileExistsError`` unless ``replace``; then it is
+    replaced whole (its other states are not kept). Returns the manifest written.
     """
     if not isinstance(dataset_info.get('simulated'), bool):
         raise ValueError("dataset_info needs a boolean 'simulated'")
@@ -61,7 +95,32 @@ def write_bundle(path, models, pretreatment, dataset_info):
     if unknown:
         raise ValueError(f'unknown state(s) {unknown}; known: {list(STATES)}')
     path = Path(path)
-    path.mkdir(parents=True, exist_ok=True)
+    check_destination(path, replace)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f'.{path.name}.', suffix='.partial', dir=path.parent))
+    try:
+        manifest = _write_files(staging, models, pretreatment, dataset_info)
+        _move_into_place(staging, path)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return manifest
+
+
+def _move_into_place(staging, path):
+    """Rename the finished ``staging`` folder to ``path``, replacing what is there."""
+    os.chmod(staging, 0o755)  # mkdtemp makes it private; a bundle is read by others
+    if not path.exists():
+        staging.rename(path)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f'.{path.name}.', suffix='.old', dir=path.parent))
+    old.rmdir()
+    path.rename(old)
+    staging.rename(path)
+    shutil.rmtree(old)
+
+
+def _write_files(path, models, pretreatment, dataset_info):
     states = {}
     for state in STATES:
         if state not in models:
@@ -88,4 +147,5 @@ def write_bundle(path, models, pretreatment, dataset_info):
         'states': states,
     }
     (path / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + '\n')
+    write_manifest_checksum(path)
     return manifest

@@ -6,9 +6,12 @@ these functions, so they agree on what a sample, a recording and a held-out fold
 and form features with the robot's own code (``estimation.features``).
 """
 
+from pathlib import Path
+
 from lateral_line_estimator.estimation.features import features_from_recording
 from lateral_line_estimator.estimation.pretreatment import PretreatmentSettings, SmoothingSettings
 from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.offline.datasets import METADATA_FILE
 import numpy as np
 
 
@@ -55,24 +58,37 @@ def dataset_features(dataset, spec, rate_hz):
 
 def dataset_rate_hz(dataset):
     """Return the sample rate in Hz recorded in the dataset's pretreatment.json."""
-    return pretreatment_of(dataset.metadata).rate_hz
+    return pretreatment_of(dataset.metadata, metadata_path(dataset)).rate_hz
 
 
-def pretreatment_of(metadata):
+def metadata_path(dataset):
+    """Return the path of the dataset's pretreatment.json (whether it exists or not)."""
+    return Path(dataset.path).parent / METADATA_FILE
+
+
+def pretreatment_of(metadata, where=METADATA_FILE):
     """
     Return the :class:`PretreatmentSettings` the HPVs of a dataset were formed with.
 
     ``metadata`` is the dataset's pretreatment.json: its ``pretreatment`` entry, or for
     files that give only ``rate_hz``, ``smoothing`` and ``tare_samples``, those with the
-    remaining settings at their defaults. The robot must run the same.
+    remaining settings at their defaults. The robot must run the same. A missing file
+    ({}), a missing entry or a bad value raises ``ValueError`` naming ``where``.
     """
-    if 'pretreatment' in metadata:
-        return PretreatmentSettings.from_dict(metadata['pretreatment'])
-    settings = {'rate_hz': float(metadata['rate_hz']),
-                'smoothing': SmoothingSettings.from_dict(metadata['smoothing'])}
-    if 'tare_samples' in metadata:
-        settings['tare_samples'] = int(metadata['tare_samples'])
-    return PretreatmentSettings(**settings)
+    try:
+        if 'pretreatment' in metadata:
+            return PretreatmentSettings.from_dict(metadata['pretreatment'])
+        if 'rate_hz' not in metadata or 'smoothing' not in metadata:
+            raise ValueError("missing or without 'rate_hz' and 'smoothing': it says how the "
+                             "HPVs were formed (written by 'lateral-line simulate'; "
+                             'docs/datasets.md)')
+        settings = {'rate_hz': float(metadata['rate_hz']),
+                    'smoothing': SmoothingSettings.from_dict(metadata['smoothing'])}
+        if 'tare_samples' in metadata:
+            settings['tare_samples'] = int(metadata['tare_samples'])
+        return PretreatmentSettings(**settings)
+    except (TypeError, ValueError, AttributeError) as error:
+        raise ValueError(f'{where}: {error}') from None
 
 
 def recording_folds(dataset, state, n_splits=5):

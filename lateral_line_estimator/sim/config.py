@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import math
 
 from lateral_line_estimator.geometry import BodyGeometry
-import yaml
+from lateral_line_estimator.sim.schedule import load_yaml
 
 
 @dataclass(frozen=True)
@@ -161,7 +161,7 @@ class SimConfig:
     def from_yaml(cls, path):
         """Read overrides from a YAML mapping file (any subset of the fields)."""
         with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
+            data = load_yaml(stream, path)
         if data is not None and not isinstance(data, dict):
             raise ValueError(f'{path}: expected a mapping of simulator constants')
         try:

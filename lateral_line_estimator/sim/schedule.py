@@ -15,12 +15,29 @@ YAML format (every key but ``steps`` optional; state values in SI: m, rad, Hz)::
 """
 
 from dataclasses import dataclass
+import math
 
 from lateral_line_estimator.layout import NOMINAL, RelativeState, STATES
 import yaml
 
 _STEP_KEYS = {'duration_s', 'flow_on', *STATES}
 _SCHEDULE_KEYS = {'lead_in_s', 'base', 'steps'}
+
+
+def load_yaml(stream, path):
+    """
+    Return ``yaml.safe_load(stream)``; malformed YAML raises a one-line ``ValueError``.
+
+    PyYAML's own message spans several lines with context; the line and column of the
+    problem are what a user needs.
+    """
+    try:
+        return yaml.safe_load(stream)
+    except yaml.YAMLError as error:
+        mark = getattr(error, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        problem = getattr(error, 'problem', None) or type(error).__name__
+        raise ValueError(f'{path}: not valid YAML ({problem}{where})') from None
 
 
 def _check_keys(mapping, known, source, where):
@@ -42,8 +59,9 @@ class Segment:
     flow_on: bool = True
 
     def __post_init__(self):
-        if not self.duration_s >= 0:
-            raise ValueError(f'segment duration_s must be >= 0, got {self.duration_s}')
+        if not (self.duration_s >= 0 and math.isfinite(self.duration_s)):
+            raise ValueError(f'segment duration_s must be a finite number of s >= 0, got '
+                             f'{self.duration_s}')
 
 
 @dataclass(frozen=True)
@@ -56,6 +74,8 @@ class Schedule:
         object.__setattr__(self, 'segments', tuple(self.segments))
         if not self.segments:
             raise ValueError('a schedule needs at least one segment')
+        if not self.duration_s > 0:
+            raise ValueError('a schedule needs a duration above 0 s: it holds no sample')
 
     @property
     def duration_s(self):
@@ -112,15 +132,27 @@ class Schedule:
             if 'duration_s' not in step:
                 raise ValueError(f'{source}: step {number} needs duration_s')
             state = base.replace(**{key: float(step[key]) for key in STATES if key in step})
-            segments.append(Segment(float(step['duration_s']), state,
-                                    bool(step.get('flow_on', True))))
-        return cls._with_lead_in(segments, float(data.get('lead_in_s', 5.0)))
+            flow_on = step.get('flow_on', True)
+            if not isinstance(flow_on, bool):
+                raise ValueError(f'{source}: step {number} flow_on must be true or false, '
+                                 f'got {flow_on!r}')
+            segments.append(Segment(float(step['duration_s']), state, flow_on))
+        lead_in_s = float(data.get('lead_in_s', 5.0))
+        if not (lead_in_s >= 0 and math.isfinite(lead_in_s)):
+            raise ValueError(f'{source}: lead_in_s must be a finite number of s >= 0, '
+                             f'got {lead_in_s}')
+        return cls._with_lead_in(segments, lead_in_s)
 
     @classmethod
     def from_yaml(cls, path):
-        """Read a schedule from a YAML file (format in the module docstring)."""
+        """
+        Read a schedule from a YAML file (format in the module docstring).
+
+        Any problem, malformed YAML included, raises one ``ValueError`` line naming the
+        file (``OSError`` if it cannot be read).
+        """
         with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
+            data = load_yaml(stream, path)
         try:
             return cls.from_dict(data, source=str(path))
         except (TypeError, ValueError) as error:

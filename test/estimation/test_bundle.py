@@ -9,7 +9,7 @@ from lateral_line_estimator.estimation.bundle import (BundleError, FORMAT_VERSIO
 from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.estimation.pretreatment import PretreatmentSettings
 from lateral_line_estimator.layout import SENSORS
-from lateral_line_estimator.offline.bundle_writer import write_bundle
+from lateral_line_estimator.offline.bundle_writer import write_bundle, write_manifest_checksum
 from lateral_line_estimator.offline.sklearn_forest import pack_sklearn
 import numpy as np
 import pytest
@@ -47,7 +47,9 @@ def read_manifest(path):
 
 
 def write_manifest(path, manifest):
+    """Write a changed manifest and its checksum, as a careful editor would."""
     (path / 'manifest.json').write_text(json.dumps(manifest))
+    write_manifest_checksum(path)
 
 
 def replace_npz(path, state, change, allow_pickle=False):
@@ -139,6 +141,7 @@ def test_unknown_sensor_in_manifest(bundle_dir):
 
 def test_malformed_manifest_json(bundle_dir):
     (bundle_dir / 'manifest.json').write_text('{"format_version": 1,')
+    write_manifest_checksum(bundle_dir)
     with pytest.raises(BundleError, match=r'manifest\.json: malformed JSON'):
         load_bundle(bundle_dir)
 

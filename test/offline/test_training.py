@@ -112,9 +112,9 @@ def test_train_command_keeps_the_best_feature_set_by_grouped_cv(study_dir, tmp_p
     assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
                      '--sensors', 'all', '--features', 'all', '--cv-splits', '0']) == 1
     assert 'needs --cv-splits' in capsys.readouterr().err
-    # Window lengths are candidates too, per state.
-    assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'd',
-                     'alpha', '--sensors', 'all', '--features', 'd=window',
+    # Window lengths are candidates too, per state (--force: out holds the bundle above).
+    assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--force',
+                     '--states', 'd', 'alpha', '--sensors', 'all', '--features', 'd=window',
                      '--window-s', '9', '--window-s', 'd=0.8,1.2', '--n-estimators', '4',
                      '--cv-splits', '2']) == 0
     states = json.loads((out / 'manifest.json').read_text())['states']
