@@ -165,8 +165,32 @@ def _wait_for_nodes(stack, monitor, namespace):
         time.sleep(0.05)
 
 
+#: Longest demo run, s of board time (a demo is watched; the schedule lasts 68 s).
+MAX_DURATION_S = 3600.0
+#: ROS_DOMAIN_ID values that map to valid DDS ports on Linux.
+DOMAIN_ID_RANGE = (0, 232)
+
+
+def check_arguments(args):
+    """Raise ``ValueError`` naming the first option out of its range."""
+    checks = (
+        ('--duration-s', args.duration_s, 0.0, MAX_DURATION_S, args.duration_s is None),
+        ('--rate-hz', args.rate_hz, 0.0, 1000.0, False),
+        ('--print-period-s', args.print_period_s, 0.0, 60.0, False),
+    )
+    for name, value, low, high, absent in checks:
+        if not (absent or low < value <= high):
+            raise ValueError(f'{name} must be in ({low:g}, {high:g}], got {value}')
+    if not 0.0 <= args.settle_s <= MAX_DURATION_S:
+        raise ValueError(f'--settle-s must be in [0, {MAX_DURATION_S:g}], got {args.settle_s}')
+    if not DOMAIN_ID_RANGE[0] <= args.domain_id <= DOMAIN_ID_RANGE[1]:
+        raise ValueError(f'--domain-id must be in {DOMAIN_ID_RANGE[0]}..{DOMAIN_ID_RANGE[1]}, '
+                         f'got {args.domain_id}')
+
+
 def run(args):
     """Run the demo; return 0, or 1 if a child failed."""
+    check_arguments(args)
     # Imported here: rclpy loads only for the demo, not for every lateral-line command.
     from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
     from lateral_line_estimator.paths import default_models_dir

@@ -16,11 +16,12 @@ from pathlib import Path
 import sys
 
 from lateral_line_estimator.layout import state_from_assignments, STATE_SPECS, STATES
-from lateral_line_estimator.offline.bag_recording import (DEFAULT_START_TIME_NS, record_bag,
-                                                          RecordSettings, truncated)
-from lateral_line_estimator.offline.bagio import STORAGES
+from lateral_line_estimator.offline.bag_recording import (DEFAULT_START_TIME_NS, MAX_DURATION_S,
+                                                          record_bag, RecordSettings, truncated)
+from lateral_line_estimator.offline.bagio import PRESSURE_TOPICS, STORAGES
 from lateral_line_estimator.sim import SimConfig
 from lateral_line_estimator.sim.schedule import Schedule
+from tqdm import tqdm
 
 #: Flow-on seconds of a ``--state`` session when no ``--duration`` is given.
 DEFAULT_STATE_DURATION_S = 30.0
@@ -48,7 +49,7 @@ def register(subparsers):
                         help='total length in s including the lead-in (default: the '
                              f'schedule; with --state the lead-in + '
                              f'{DEFAULT_STATE_DURATION_S:g} s); a schedule is cut, or its '
-                             'last step held, to this length')
+                             f'last step held, to this length; at most {MAX_DURATION_S:g} s')
     parser.add_argument('--lead-in-s', type=float, default=5.0,
                         help='still water at the start with --state, s (a schedule sets '
                              'its own lead_in_s)')
@@ -66,8 +67,21 @@ def register(subparsers):
     parser.set_defaults(func=run)
 
 
+def _check_seconds(name, value, high=MAX_DURATION_S):
+    """Raise ``ValueError`` unless ``value`` (s) is None or a number in (0, high]."""
+    if value is not None and not 0 < value <= high:
+        raise ValueError(f'{name} must be a number of seconds in (0, {high:g}], got {value}')
+
+
 def session_schedule(args):
     """Return the Schedule of ``--schedule``, ``--sweep`` or ``--state``, cut to length."""
+    _check_seconds('--duration', args.duration)
+    _check_seconds('--step-s', args.step_s)
+    if not 0 <= args.lead_in_s <= MAX_DURATION_S:
+        raise ValueError(f'--lead-in-s must be a number of seconds in [0, {MAX_DURATION_S:g}], '
+                         f'got {args.lead_in_s}')
+    if not 0 < args.rate_hz <= 1000:
+        raise ValueError(f'--rate-hz must be in (0, 1000] Hz, got {args.rate_hz}')
     if args.schedule is not None:
         if args.state:
             raise ValueError('--state and --schedule exclude each other: the schedule '
@@ -104,7 +118,24 @@ def run(args):
         rate_hz=args.rate_hz, seed=args.seed, storage=args.storage, namespace=args.namespace,
         start_time_ns=round(args.start_time_s * 1e9),
         sim_config=SimConfig.from_yaml(args.sim_config) if args.sim_config else SimConfig())
-    summary = record_bag(args.out, schedule, settings)
+    frames = round(schedule.duration_s * args.rate_hz)
+    with tqdm(total=frames, desc='record', unit='frame', file=sys.stderr,
+              disable=args.json) as bar:
+        try:
+            summary = record_bag(args.out, schedule, settings,
+                                 progress=lambda done, total: bar.update(done - bar.n))
+        except KeyboardInterrupt:
+            # Still simulating: nothing was written yet.
+            print(f'record: interrupted before the first frame; no bag at {args.out}',
+                  file=sys.stderr)
+            return 130
+    if not sum(summary['messages'][topic] for topic in PRESSURE_TOPICS.values()):
+        print(f'warning: {args.out} holds no pressure message: the driver withheld every '
+              'reading (outside the MS5803-01BA range 1000-130000 Pa at this depth or '
+              'distance?)', file=sys.stderr)
+    if summary['interrupted']:
+        print(f'record: interrupted: {args.out} is closed with the first '
+              f'{summary["frames"]} frames', file=sys.stderr)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -112,4 +143,4 @@ def run(args):
               f'({summary["lead_in_s"]:g} s still-water lead-in), '
               f'{sum(summary["messages"].values())} messages, '
               f'{summary["size_bytes"] / 1e6:.2f} MB, {args.storage}')
-    return 0
+    return 130 if summary['interrupted'] else 0

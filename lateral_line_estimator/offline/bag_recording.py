@@ -134,13 +134,26 @@ def ground_truth_messages(state, flow_on):
             (FLOW_ON_TOPIC, TYPESTORE.types['std_msgs/msg/Bool'](data=bool(flow_on)))]
 
 
-def record_bag(path, schedule, settings=RecordSettings()):
+#: Longest session ``record_bag`` accepts, s: the whole simulated recording is held in
+#: memory before it is written (some hundred MB per hour at 50 Hz), and a flume session
+#: lasts minutes. Split longer sessions into several bags.
+MAX_DURATION_S = 3 * 3600.0
+
+
+def record_bag(path, schedule, settings=RecordSettings(), progress=None):
     """
     Simulate ``schedule`` and write it as a bag at ``path`` (a new directory).
 
     Return a summary dict: frames, duration_s, lead_in_s (still water at the start),
-    messages per topic, withheld pressure readings, bag size in bytes.
+    messages per topic, withheld pressure readings, bag size in bytes, and
+    ``interrupted``. ``progress(frames_written, frames_total)``, if given, is called
+    once per second of data. A Ctrl-C (``KeyboardInterrupt``) while writing stops the
+    recording there: the bag is closed as it is (valid, shorter) and ``interrupted`` is
+    True. A schedule longer than :data:`MAX_DURATION_S` raises ``ValueError``.
     """
+    if not schedule.duration_s <= MAX_DURATION_S:
+        raise ValueError(f'the session lasts {schedule.duration_s:g} s, more than the '
+                         f'{MAX_DURATION_S:g} s one bag may hold')
     path = Path(path)
     simulator = FlumeSimulator(settings.sim_config, rate_hz=settings.rate_hz,
                                seed=settings.seed)
@@ -153,25 +166,34 @@ def record_bag(path, schedule, settings=RecordSettings()):
     latency_ns = math.ceil(_BITS_PER_BYTE * 80 * 1e9 / BAUD_RATE)
     counts = dict.fromkeys(RECORDED_TOPICS, 0)
     withheld = 0
+    written = 0
+    interrupted = False
+    every = max(1, round(settings.rate_hz))
     with BagWriter(path, settings.storage, settings.namespace) as bag:
         for topic, (msgtype, qos) in RECORDED_TOPICS.items():
             bag.add_topic(topic, msgtype, qos)
-        for row, sent in enumerate(board_frames(recording, settings.rate_hz)):
-            (frame,) = parser.feed(encode_binary(sent))
-            readings = readings_from_frame(frame, DEFAULT_PRESSURE_VARIANCE_PA2, stuck)
-            withheld += int((~readings.pressure_valid).sum())
-            receive_ns = settings.start_time_ns + round(row * 1e9 / settings.rate_hz) \
-                + latency_ns
-            stamp_ns = smoother.stamp(receive_ns, frame.mcu_time_us)
-            messages = sensor_messages(readings, stamp_ns) + ground_truth_messages(
-                recording.state[row], recording.flow_on[row])
-            for topic, message in messages:
-                bag.write(topic, stamp_ns, message)
-                counts[topic] += 1
+        try:
+            for row, sent in enumerate(board_frames(recording, settings.rate_hz)):
+                (frame,) = parser.feed(encode_binary(sent))
+                readings = readings_from_frame(frame, DEFAULT_PRESSURE_VARIANCE_PA2, stuck)
+                withheld += int((~readings.pressure_valid).sum())
+                receive_ns = settings.start_time_ns + round(row * 1e9 / settings.rate_hz) \
+                    + latency_ns
+                stamp_ns = smoother.stamp(receive_ns, frame.mcu_time_us)
+                messages = sensor_messages(readings, stamp_ns) + ground_truth_messages(
+                    recording.state[row], recording.flow_on[row])
+                for topic, message in messages:
+                    bag.write(topic, stamp_ns, message)
+                    counts[topic] += 1
+                written = row + 1
+                if progress is not None and written % every == 0:
+                    progress(written, len(recording))
+        except KeyboardInterrupt:
+            interrupted = True  # the writer still closes the bag: valid, only shorter
     flowing = np.flatnonzero(recording.flow_on)
     lead_in = flowing[0] if len(flowing) else len(recording)
-    return {'path': str(path), 'frames': len(recording),
-            'duration_s': len(recording) / settings.rate_hz,
+    return {'path': str(path), 'frames': written, 'interrupted': interrupted,
+            'duration_s': written / settings.rate_hz,
             'lead_in_s': float(lead_in / settings.rate_hz), 'messages': counts,
             'withheld_readings': withheld,
             'size_bytes': sum(item.stat().st_size for item in path.rglob('*') if item.is_file())}
