@@ -8,8 +8,11 @@ published, the refused ones never, and the diagnostics must count them.
 
 import binascii
 import os
+import subprocess
+import sys
 import time
 import tty
+import uuid
 
 from lateral_line_estimator.driver.protocol import encode, encode_csv, Frame
 from lateral_line_estimator.nodes.diagnostics import values_of
@@ -78,3 +81,14 @@ def test_binary_imu_frame_of_zero_acceleration_is_withheld_and_counted(graph):
     assert wait_for(lambda: values_of(collector.sensor_status()).get(
         'imu_withheld_out_of_range') == '1')
     os.close(master)
+
+
+def test_driver_process_refuses_an_impossible_baud_rate_with_one_line():
+    result = subprocess.run(
+        [sys.executable, '-m', 'lateral_line_estimator.nodes.serial_driver', '--ros-args',
+         '-r', f'__ns:=/t{uuid.uuid4().hex[:12]}', '-p', 'port:=/dev/null',
+         '-p', 'baud_rate:=4000000000'],
+        capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1
+    assert 'baud_rate must be an integer of 50 to 12000000' in result.stderr
+    assert 'Traceback' not in result.stderr
