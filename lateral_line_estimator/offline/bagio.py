@@ -193,6 +193,8 @@ class BagReader:
         self._requested_namespace = namespace
         try:
             self._reader = Reader(path)
+        except OSError:
+            raise  # a missing or unreadable path says so itself
         except Exception as error:  # noqa: B902 - a corrupted metadata file raises any kind
             raise ValueError(f'{path}: not a readable rosbag2 bag: {_reason(error)}') from None
 
