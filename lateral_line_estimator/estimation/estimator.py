@@ -313,14 +313,14 @@ class OnlineEstimator:
         self._last_stamp_ns = frame.stamp_ns
         # The tare's last frame completes it and still returns nothing.
         taring = self.taring
-        hpv, imu, imu_present = self._step(frame.pressure_pa, frame.accel_mps2,
-                                           frame.gyro_radps, lost=False)
-        if hpv is None:
+        computed, imu = self._step(frame.pressure_pa, frame.accel_mps2, frame.gyro_radps,
+                                   lost=False)
+        if computed is None:
             self.last_features = dict(zip(self.states, self._no_features))
             flag = EstimateFlag.TARING if taring else EstimateFlag.NOT_TARED
             return EstimateSet(frame.stamp_ns, dict.fromkeys(
                 self.states, Estimate(math.nan, math.nan, flag)))
-        return EstimateSet(frame.stamp_ns, self._estimates(frame, hpv, imu, imu_present))
+        return EstimateSet(frame.stamp_ns, self._estimates(frame, computed, imu))
 
     def _fill(self, previous, frame, missing):
         """
@@ -343,13 +343,14 @@ class OnlineEstimator:
 
     def _step(self, pressure_pa, accel_mps2, gyro_radps, lost):
         """
-        Push one sample through pretreatment and features; return (hpv, imu, imu_present).
+        Push one sample through pretreatment and features; return (features, imu).
 
+        ``features`` is :meth:`StreamFeatures.push`'s list, None while there are no HPVs
+        (no tare yet, or taring); ``imu`` (6,) what the features got (None: no IMU).
         ``lost`` says the sample is filled in for a lost frame. A sample whose IMU is not
         usable gets the last usable one held in its place, for at most the attitude
         filter's ``outage_samples`` in a row, and counts as filled for the states that
-        need the IMU; ``imu`` (6,) is what the features got (None: no IMU),
-        ``imu_present`` whether the sample's own IMU was usable.
+        need the IMU.
         """
         pressure_pa = np.asarray(pressure_pa, dtype=float)
         own = _usable_imu(accel_mps2, gyro_radps)
@@ -368,8 +369,7 @@ class OnlineEstimator:
         self._last_raw = (pressure_pa, accel, gyro)
         hpv = self._pretreatment.push(pressure_pa, accel)
         imu = None if accel is None else np.concatenate((accel, gyro))
-        self._computed = None if hpv is None else self._features.push(hpv, imu)
-        return hpv, imu, own is not None
+        return (None if hpv is None else self._features.push(hpv, imu)), imu
 
     def _too_many_filled(self):
         """Return per state whether its window holds more filled samples than allowed."""
@@ -379,8 +379,9 @@ class OnlineEstimator:
         any_filled = np.cumsum(codes != 0)[ends]
         return np.where(self._needs_imu, any_filled, lost) > self._allowed_filled
 
-    def _estimates(self, frame, hpv, imu, imu_present):
-        vectors = [self._computed[spec] for spec in self._spec_of]
+    def _estimates(self, frame, computed, imu):
+        """Return {state: Estimate} of a frame from its features and the IMU they got."""
+        vectors = [computed[spec] for spec in self._spec_of]
         joined = np.concatenate([self._no_features[row] if vector is None else vector
                                  for row, vector in enumerate(vectors)])
         missing = (self._uses_sensor & np.isnan(frame.pressure_pa)).any(axis=1)
