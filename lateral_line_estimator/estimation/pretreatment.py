@@ -15,6 +15,28 @@ import math
 import numpy as np
 
 
+def _check_number(name, value, low, high, unit, low_open=True):
+    """Raise ``ValueError`` unless ``value`` is a real number (not a bool) in the range."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    inside = number and (low < value if low_open else low <= value) and value <= high
+    if not inside:
+        bracket = '(' if low_open else '['
+        raise ValueError(f'{name} must be a number in {bracket}{low}, {high}] {unit}, '
+                         f'got {value!r}')
+
+
+#: Upper bounds of the settings, so that no file can ask for a pretreatment that
+#: exhausts the robot: sample rate (Hz; the board does at most 200), smoothing sigma (s)
+#: and width (sigmas), tare length (samples: 20 min at 200 Hz), attitude time constant (s).
+MAX_RATE_HZ = 1000.0
+MAX_SIGMA_S = 1.0
+MAX_WIDTH_SIGMAS = 10.0
+MAX_TARE_SAMPLES = 240_000
+MAX_ATTITUDE_TAU_S = 60.0
+#: Densities of water, kg/m^3: fresh water near freezing to brine.
+WATER_DENSITY_RANGE_KGPM3 = (900.0, 1300.0)
+
+
 @dataclass(frozen=True)
 class SmoothingSettings:
     """
@@ -28,10 +50,8 @@ class SmoothingSettings:
     width_sigmas: float = 3.0
 
     def __post_init__(self):
-        if not (self.sigma_s > 0 and math.isfinite(self.sigma_s)):
-            raise ValueError(f'sigma_s must be a positive number of seconds, got {self.sigma_s}')
-        if not (self.width_sigmas > 0 and math.isfinite(self.width_sigmas)):
-            raise ValueError(f'width_sigmas must be positive, got {self.width_sigmas}')
+        _check_number('sigma_s', self.sigma_s, 0, MAX_SIGMA_S, 's')
+        _check_number('width_sigmas', self.width_sigmas, 0, MAX_WIDTH_SIGMAS, 'sigmas')
 
     def weights(self, rate_hz):
         """Return the normalised weights; ``weights[k]`` multiplies sample ``t - k``."""
@@ -142,6 +162,21 @@ class StreamingSmoother:
 
 #: Standard gravity in m/s^2, the scale of the hydrostatic correction.
 STANDARD_GRAVITY_MPS2 = 9.80665
+#: Magnitudes of the specific force (m/s^2) an accelerometer sample may have to count as
+#: a gravity direction: 0.5 g to 2 g, the serial driver's rule (``driver.readings``) for
+#: frames from any source (bags, other drivers). A swimming robot never falls freely and
+#: its tail beat accelerates it far less than 1 g; a zero, saturated or non-finite
+#: sample says nothing about the attitude and is withheld.
+ACCEL_NORM_RANGE_MPS2 = (4.9, 19.6)
+
+
+def accel_usable(accel_mps2):
+    """Return True if ``accel_mps2`` (3,) m/s^2 is finite with a norm in the range above."""
+    if accel_mps2 is None:
+        return False
+    x, y, z = (float(value) for value in accel_mps2)
+    norm = math.sqrt(x * x + y * y + z * z)
+    return ACCEL_NORM_RANGE_MPS2[0] <= norm <= ACCEL_NORM_RANGE_MPS2[1]
 
 
 @dataclass(frozen=True)
@@ -165,16 +200,20 @@ class PretreatmentSettings:
     water_density_kgpm3: float = 998.0
 
     def __post_init__(self):
-        if not (self.rate_hz > 0 and math.isfinite(self.rate_hz)):
-            raise ValueError(f'rate_hz must be a positive number of Hz, got {self.rate_hz}')
+        _check_number('rate_hz', self.rate_hz, 0, MAX_RATE_HZ, 'Hz')
+        if not isinstance(self.smoothing, SmoothingSettings):
+            raise ValueError(f'smoothing must be SmoothingSettings, got {self.smoothing!r}')
         if isinstance(self.tare_samples, bool) or not isinstance(self.tare_samples, int) \
-                or self.tare_samples < 1:
-            raise ValueError(f'tare_samples must be a positive integer, got {self.tare_samples}')
-        if not (self.attitude_tau_s >= 0 and math.isfinite(self.attitude_tau_s)):
-            raise ValueError(f'attitude_tau_s must be >= 0 s, got {self.attitude_tau_s}')
-        if not (self.water_density_kgpm3 > 0 and math.isfinite(self.water_density_kgpm3)):
-            raise ValueError('water_density_kgpm3 must be positive, got '
-                             f'{self.water_density_kgpm3}')
+                or not 1 <= self.tare_samples <= MAX_TARE_SAMPLES:
+            raise ValueError(f'tare_samples must be an integer of 1 to {MAX_TARE_SAMPLES}, '
+                             f'got {self.tare_samples!r}')
+        if not isinstance(self.hydrostatic_compensation, bool):
+            raise ValueError('hydrostatic_compensation must be true or false, got '
+                             f'{self.hydrostatic_compensation!r}')
+        _check_number('attitude_tau_s', self.attitude_tau_s, 0, MAX_ATTITUDE_TAU_S, 's',
+                      low_open=False)
+        _check_number('water_density_kgpm3', self.water_density_kgpm3,
+                      *WATER_DENSITY_RANGE_KGPM3, 'kg/m^3', low_open=False)
 
     @property
     def attitude_gain(self):
@@ -193,6 +232,8 @@ class PretreatmentSettings:
         """Inverse of :meth:`to_dict`; unknown keys raise ``TypeError``."""
         data = dict(data)
         if 'smoothing' in data:
+            if not isinstance(data['smoothing'], dict):
+                raise ValueError(f"smoothing must be an object, got {data['smoothing']!r}")
             data['smoothing'] = SmoothingSettings.from_dict(data['smoothing'])
         return cls(**data)
 
@@ -242,11 +283,47 @@ class HydrostaticCompensator:
         return self.water_density_kgpm3 * STANDARD_GRAVITY_MPS2 * height_change
 
 
-def _low_pass_step(previous, sample, gain):
-    """Return the next first-order low-pass output; ``previous`` None starts at ``sample``."""
-    if previous is None:
-        return sample
-    return previous + gain * (sample - previous)
+class AttitudeFilter:
+    """
+    The gravity direction ``up`` (unit vector, body axes) low-passed from the accelerometer.
+
+    ``push(accel_mps2)`` takes one sample (m/s^2, or None when there is none) and
+    returns ``up`` or None. A sample that is not :func:`accel_usable` (zero, absurd,
+    non-finite) never enters the filter: it is withheld and counted in
+    :attr:`withheld`, and the last ``up`` is held in its place, which is right for a
+    posture that changes little in a few samples. After more than
+    ``outage_samples`` (``attitude_tau_s`` worth, at least 1) samples in a row without
+    a usable one, the held value is too old: ``push`` returns None, and the first usable
+    sample afterwards restarts the filter at its own direction, so the attitude is
+    valid again from that sample on. :meth:`reset` (a new tare) restarts it too.
+    """
+
+    def __init__(self, settings):
+        self._gain = settings.attitude_gain
+        self.outage_samples = max(1, math.ceil(settings.attitude_tau_s * settings.rate_hz))
+        self._up = None
+        self._missing = 0
+        #: Samples withheld as not usable (None does not count: no IMU is no fault).
+        self.withheld = 0
+
+    def reset(self):
+        """Forget the attitude: the next usable sample starts the filter."""
+        self._up = None
+        self._missing = 0
+
+    def push(self, accel_mps2):
+        """Add one sample (m/s^2 or None); return ``up`` (3,) or None (see the class)."""
+        if not accel_usable(accel_mps2):
+            self.withheld += accel_mps2 is not None
+            self._missing += 1
+            if self._missing > self.outage_samples:
+                self._up = None
+            return self._up
+        self._missing = 0
+        direction = _unit_vectors(np.asarray(accel_mps2, dtype=float))
+        self._up = direction if self._up is None else \
+            self._up + self._gain * (direction - self._up)
+        return self._up
 
 
 class StreamPretreatment:
@@ -267,10 +344,11 @@ class StreamPretreatment:
         self._compensator = HydrostaticCompensator(geometry, settings.water_density_kgpm3) \
             if settings.hydrostatic_compensation else None
         self._smoother = StreamingSmoother(settings.rate_hz, settings.smoothing)
-        self._up = None
+        self.attitude = AttitudeFilter(settings)
         self._tare_frames = None
         self._tare_pa = None
         self._up_tare = None
+        self._compensating = False
 
     @property
     def tared(self):
@@ -283,17 +361,26 @@ class StreamPretreatment:
         return self._tare_frames is not None
 
     def start_tare(self):
-        """Begin a tare over the next ``tare_samples`` frames (the water must be still)."""
+        """
+        Begin a tare over the next ``tare_samples`` frames (the water must be still).
+
+        The attitude filter restarts too: the tare posture is measured afresh.
+        """
         self._tare_frames = []
+        self.attitude.reset()
+
+    @property
+    def compensating(self):
+        """Return True if the last HPV was corrected for the posture (an ``up`` existed)."""
+        return self._compensating
 
     def push(self, pressure_pa, accel_mps2=None):
         """Add one frame; return the smoothed HPVs (9,) in Pa or None (see the class)."""
         pressure_pa = np.asarray(pressure_pa, dtype=float)
         up = None
-        if self._compensator is not None and accel_mps2 is not None:
-            self._up = _low_pass_step(self._up, _unit_vectors(np.asarray(accel_mps2, float)),
-                                      self.settings.attitude_gain)
-            up = self._up
+        if self._compensator is not None:
+            up = self.attitude.push(accel_mps2)
+        self._compensating = up is not None and self._up_tare is not None
         if self._tare_frames is not None:
             self._tare_frames.append((pressure_pa, accel_mps2, up))
             if len(self._tare_frames) == self.settings.tare_samples:
@@ -306,10 +393,8 @@ class StreamPretreatment:
     def _finish_tare(self):
         frames, self._tare_frames = self._tare_frames, None
         self._tare_pa = tare_reference(np.stack([frame[0] for frame in frames]))
-        self._up_tare = None
-        if self._compensator is not None and all(frame[1] is not None for frame in frames):
-            still_accel = np.stack([np.asarray(frame[1], float) for frame in frames])
-            self._up_tare = _unit_vectors(still_accel.mean(axis=0))
+        self._up_tare = _tare_up([frame[1] for frame in frames]) \
+            if self._compensator is not None else None
         self._smoother.reset()
         for pressure_pa, _, up in frames:
             self._smoother.push(self._hpv(pressure_pa, up))
@@ -319,6 +404,16 @@ class StreamPretreatment:
         if self._up_tare is not None and up is not None:
             hpv = hpv + self._compensator.correction(up, self._up_tare)
         return hpv
+
+
+def _tare_up(still_accel):
+    """
+    Return the tare posture's ``up`` from the still-water accelerometer samples, or None.
+
+    The mean of the usable samples (:func:`accel_usable`), None when there is none.
+    """
+    usable = [np.asarray(accel, dtype=float) for accel in still_accel if accel_usable(accel)]
+    return _unit_vectors(np.stack(usable).mean(axis=0)) if usable else None
 
 
 def pretreat_recording(pressure_pa, accel_mps2, settings=PretreatmentSettings(),
@@ -346,14 +441,20 @@ def pretreat_recording(pressure_pa, accel_mps2, settings=PretreatmentSettings(),
         if accel_mps2.shape != (len(pressure_pa), 3):
             raise ValueError(f'accel_mps2 must be ({len(pressure_pa)}, 3), got '
                              f'{accel_mps2.shape}')
-        directions = _unit_vectors(accel_mps2)
-        up = np.empty_like(directions)
-        previous = None
-        for t, direction in enumerate(directions):
-            previous = up[t] = _low_pass_step(previous, direction, settings.attitude_gain)
-        up_tare = _unit_vectors(accel_mps2[start:stop].mean(axis=0))
-        compensator = HydrostaticCompensator(geometry, settings.water_density_kgpm3)
-        hpv = hpv + compensator.correction(up, up_tare)
+        attitude = AttitudeFilter(settings)
+        up = np.full_like(accel_mps2, np.nan)
+        for t, accel in enumerate(accel_mps2):
+            if t == start:
+                attitude.reset()  # as StreamPretreatment.start_tare does
+            direction = attitude.push(accel)
+            if direction is not None:
+                up[t] = direction
+        up_tare = _tare_up(accel_mps2[start:stop])
+        if up_tare is not None:
+            compensator = HydrostaticCompensator(geometry, settings.water_density_kgpm3)
+            correction = compensator.correction(up, up_tare)
+            # Rows without an attitude stay uncorrected, as the stream leaves them.
+            hpv = hpv + np.where(np.isfinite(correction), correction, 0.0)
     out = np.full_like(hpv, np.nan)
     out[stop:] = smooth_causal(hpv[start:], settings.rate_hz, settings.smoothing)[stop - start:]
     return out

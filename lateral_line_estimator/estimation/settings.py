@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import NamedTuple, Optional
 
 from lateral_line_estimator.estimation.pretreatment import SmoothingSettings
-import yaml
+from lateral_line_estimator.yaml_files import load_yaml
 
 #: Aggregations of the per-sample predictions over the last K samples.
 AGGREGATIONS = ('none', 'median', 'mean')
@@ -186,6 +186,11 @@ def read_params_file(path):
     a missing section gives the defaults.
     """
     with open(Path(path), encoding='utf-8') as stream:
-        data = yaml.safe_load(stream) or {}
-    section = data.get(PARAMS_SECTION, data.get('estimator', {})) or {}
-    return EstimatorSettings.from_parameters(dict(section.get('ros__parameters', {}) or {}))
+        data = load_yaml(stream, path) or {}
+    section = data.get(PARAMS_SECTION, data.get('estimator', {})) if isinstance(data, dict) \
+        else None
+    parameters = section.get('ros__parameters', {}) if isinstance(section, dict) else None
+    if not isinstance(parameters, dict):
+        raise ValueError(f'{path}: the {PARAMS_SECTION} section must be a mapping with a '
+                         'ros__parameters mapping')
+    return EstimatorSettings.from_parameters(parameters)

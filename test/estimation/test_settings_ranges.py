@@ -49,3 +49,16 @@ def test_a_params_file_with_a_bad_value_is_refused(tmp_path):
 def test_link_settings_refuse_values_out_of_range(name, value, message):
     with pytest.raises(ValueError, match=message):
         LinkSettings(port='/dev/null', **{name: value})
+
+
+@pytest.mark.parametrize('text, problem', [
+    ('/**/estimator: {ros__parameters: {aggregation: [}\n', 'not valid YAML'),
+    ('- 1\n', 'must be a mapping'),
+    ('/**/estimator: {ros__parameters: [1]}\n', 'must be a mapping'),
+])
+def test_a_malformed_params_file_is_one_line_naming_it(tmp_path, text, problem):
+    path = tmp_path / 'params.yaml'
+    path.write_text(text)
+    with pytest.raises(ValueError, match=problem) as error:
+        read_params_file(path)
+    assert str(path) in str(error.value) and '\n' not in str(error.value)
