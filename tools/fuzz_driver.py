@@ -159,9 +159,10 @@ def start_driver(namespace, port, frame_format, environment, log_path):
 
 
 class Watch:
-    """What one driver published: p0 arrival times, canaries, bad values, diagnostics."""
+    """What the driver in ``namespace`` published: p0 times, canaries, bad values, diagnostics."""
 
-    def __init__(self):
+    def __init__(self, namespace):
+        self.namespace = namespace
         self.p0_times, self.canaries, self.bad_values = [], 0, []
         self.imu_messages, self.link = 0, {}
         self.lock = threading.Lock()
@@ -185,8 +186,9 @@ class Watch:
                 self.bad_values.append(('imu', values))
 
     def diagnostics(self, message):
+        # Every driver reports on the absolute /diagnostics, named by its namespace.
         for status in message.status:
-            if status.name.endswith('serial link'):
+            if status.name == f'{self.namespace}/serial_driver: serial link':
                 with self.lock:
                     self.link = {item.key: item.value for item in status.values}
 
@@ -238,12 +240,11 @@ def main(argv=None):
         for frame_format in args.formats:
             namespace = f'/fuzz{uuid.uuid4().hex[:10]}'
             master, port = open_pty()
-            watch = Watch()
+            watch = Watch(namespace)
             node.create_subscription(FluidPressure, f'{namespace}/pressure/p0',
                                      watch.pressure, qos)
             node.create_subscription(Imu, f'{namespace}/imu/data_raw', watch.imu, qos)
-            node.create_subscription(DiagnosticArray, f'{namespace}/diagnostics',
-                                     watch.diagnostics, 10)
+            node.create_subscription(DiagnosticArray, '/diagnostics', watch.diagnostics, 10)
             log_path = args.log_dir / f'fuzz_driver_{frame_format}_{os.getpid()}.log'
             driver = start_driver(namespace, port, frame_format, dict(os.environ), log_path)
             runs[frame_format] = {'master': master, 'watch': watch, 'driver': driver,

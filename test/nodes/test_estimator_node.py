@@ -12,15 +12,15 @@ import time
 from lateral_line_estimator.estimation.estimator import EstimateFlag
 from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS, STATES
 from lateral_line_estimator.nodes.estimate_messages import (decode_relative_estimates,
-                                                            decode_relative_states,
-                                                            INVALID_STD, NOT_ESTIMATED,
-                                                            UNOBSERVED_VARIANCE)
+                                                            decode_relative_states, INVALID_STD,
+                                                            NOT_ESTIMATED, UNOBSERVED_VARIANCE)
 from lateral_line_estimator.nodes.estimator_node import EstimatorNode
 from lateral_line_estimator.paths import default_models_dir
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+import rclpy.time
 from sensor_msgs.msg import FluidPressure, Imu
 from std_srvs.srv import Trigger
 from support.estimator_data import simulate, TARE_SAMPLES
@@ -55,8 +55,12 @@ class StreamPublisher:
 
     def _run(self):
         start = time.monotonic()
+        # Stamps a period apart, as the driver's MCU-smoothed stamps are: the estimator
+        # reads lost frames from the stamps, so send-time jitter must not look like one.
+        first_ns = self.node.get_clock().now().nanoseconds
+        period_ns = round(self.period_s * 1e9)
         for i in range(len(self.recording)):
-            stamp = self.node.get_clock().now().to_msg()
+            stamp = rclpy.time.Time(nanoseconds=first_ns + i * period_ns).to_msg()
             for k, publisher in enumerate(self.pressure):
                 message = FluidPressure(fluid_pressure=float(self.recording.pressure_pa[i, k]))
                 message.header.stamp = stamp
