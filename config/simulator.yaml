@@ -28,6 +28,13 @@ street_deflection_ratio: 0.5     # street axis angle per radian of fin offset ph
 shielding_length_m: 0.2          # m, vortex strength e-folds over this past the body front
 wake_length_m: 1.2               # m, vortices beyond this flume x are dropped
 
+# --- wake: time-mean thrust jet (sim/jet.py; docs/simulator.md "The mean jet") ---
+jet_velocity_ratio: 1.0          # centreline excess at the trailing edge / its peak lateral speed 2 pi f c sin A
+jet_decay_length_m: 0.5          # m, e-folding of the excess along the street axis (the near-wake jet decays over several chords)
+jet_vertical_sigma_m: 0.02       # m, vertical Gaussian width: a fifth of the 0.1 m span (tip vortices pull the wake to mid-span)
+jet_centre_height_m: -0.01       # m, jet centre below the fin's mid-span: the holding rod's wake sits on its upper half
+head_mixing_length_m: 0.1        # m, skin distance over which a surface streamline from the nose mixes away the jet's total head
+
 # --- body flow ---
 separation_onset_rad: 0.2617993877991494     # 15 deg cross-flow: lee side starts to separate
 separation_full_rad: 0.6981317007977318      # 40 deg cross-flow: lee side fully separated

@@ -126,6 +126,25 @@ class BodyPose:
                 self.centre_m[1] + along * sin_h + across * cos_h, survival)
 
 
+def nose_arc_lengths(geometry, steps=400):
+    """
+    Return (9,) distances (m) along the skin from the nose to each sensor.
+
+    Measured along the ellipse of the body's section at each sensor's height (the nose
+    itself is 0): the path a surface streamline from the stagnation point takes.
+    """
+    a, b, c = geometry.semi_axes_m
+    positions = geometry.sensor_positions()
+    lengths = np.zeros(len(positions))
+    for index, (x, y, z) in enumerate(positions):
+        scale = math.sqrt(max(1.0 - (z / c) ** 2, 0.0))
+        end = math.atan2(abs(y) / (b * scale), x / (a * scale))
+        t = np.linspace(0.0, end, steps)
+        speed = scale * np.hypot(a * np.sin(t), b * np.cos(t))
+        lengths[index] = float(np.sum((speed[1:] + speed[:-1]) / 2.0 * np.diff(t)))
+    return lengths
+
+
 def _smoothstep(fraction):
     fraction = np.clip(fraction, 0.0, 1.0)
     return fraction * fraction * (3.0 - 2.0 * fraction)

@@ -11,10 +11,11 @@ from dataclasses import dataclass, fields
 import math
 
 from lateral_line_estimator.layout import SENSORS
-from lateral_line_estimator.sim.body import (BodyPose, free_stream_mps, separation_weight,
-                                             surface_pressure)
+from lateral_line_estimator.sim.body import (BodyPose, free_stream_mps, nose_arc_lengths,
+                                             separation_weight, surface_pressure)
 from lateral_line_estimator.sim.config import SimConfig
 from lateral_line_estimator.sim.imu import ImuModel, specific_force
+from lateral_line_estimator.sim.jet import jet_velocity
 from lateral_line_estimator.sim.noise import PressureSensorNoise
 from lateral_line_estimator.sim.wake import VortexStreet
 import numpy as np
@@ -94,6 +95,8 @@ class FlumeSimulator:
         self._positions = geometry.sensor_positions()
         self._normals = geometry.sensor_normals()
         self._factors = geometry.added_mass_factors()
+        # Share of the nose's total head each sensor's surface streamline still carries.
+        self._head_share = np.exp(-nose_arc_lengths(geometry) / config.head_mixing_length_m)
         phase_seed, pressure_seed, imu_seed = _seed_sequence(seed).spawn(3)
         phase = np.random.default_rng(phase_seed).uniform(0.0, 2.0 * math.pi)
         self._sample = 0
@@ -152,7 +155,7 @@ class FlumeSimulator:
         drift = self._noise.drift(count)
         turbulence = self._noise.turbulence(count)
         if flow_on:
-            flow = self._flow_pressure(times, points, pose)
+            flow = self._flow_pressure(times, points, pose, state)
             hpv = flow + turbulence + white
         else:
             flow = np.zeros((count, len(SENSORS)))
@@ -172,15 +175,27 @@ class FlumeSimulator:
             state=np.tile(state.as_array(), (count, 1)),
             flow_on=np.full(count, bool(flow_on)))
 
-    def _flow_pressure(self, times, points, pose):
-        """Return (n, 9) flow pressure (Pa) at the sensors: body flow plus wake."""
+    def _flow_pressure(self, times, points, pose, state):
+        """
+        Return (n, 9) flow pressure (Pa) at the sensors: body flow plus wake.
+
+        The mean jet (``sim.jet``) adds to the local stream at each sensor and raises its
+        total head; the vortices add their unsteady velocity and ``dphi/dt``.
+        """
         config = self.config
         free_speed = free_stream_mps(points[:, 2], config)
         free_stream = np.zeros((len(points), 3))
         free_stream[:, 0] = free_speed
+        separated = separation_weight(pose.to_body(free_stream), self._normals, config)
+        free_stream[:, :2] += jet_velocity(points, state, config)
+        local_sq = np.einsum('pk,pk->p', free_stream, free_stream)
+        nose = pose.to_flume(self._positions[:1])
+        nose_stream = np.array([free_stream_mps(nose[0, 2], config), 0.0])
+        nose_sq = np.sum((nose_stream + jet_velocity(nose, state, config)[0]) ** 2)
+        share = self._head_share
+        local_speed = np.sqrt((1.0 - share) * local_sq + share * nose_sq)
         velocity, dphi_dt = self._wake.induced(times, points, pose)
         inflow = np.broadcast_to(free_stream, (len(times),) + free_stream.shape).copy()
         inflow[..., :2] += velocity
-        separated = separation_weight(pose.to_body(free_stream), self._normals, config)
-        return surface_pressure(pose.to_body(inflow), free_speed, dphi_dt, self._normals,
+        return surface_pressure(pose.to_body(inflow), local_speed, dphi_dt, self._normals,
                                 self._factors, separated, config)
