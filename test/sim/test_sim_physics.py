@@ -50,12 +50,18 @@ def test_oscillation_grows_with_frequency():
 def test_pressure_oscillates_at_the_shedding_frequency(frequency):
     flow = flow_run(NOMINAL.replace(f=frequency), samples=2000)
     spectrum = np.abs(np.fft.rfft(flow - flow.mean(axis=0), axis=0))
-    peak_hz = np.fft.rfftfreq(len(flow), 1.0 / RATE_HZ)[spectrum.argmax(axis=0)]
+    frequencies = np.fft.rfftfreq(len(flow), 1.0 / RATE_HZ)
+    peak_hz = frequencies[spectrum.argmax(axis=0)]
     resolution = RATE_HZ / len(flow)
-    # A flank row feels its own row's vortices, one per cycle; the nose feels both rows.
-    assert abs(peak_hz[LEFT[0]] - frequency) <= resolution
-    assert abs(peak_hz[RIGHT[0]] - frequency) <= resolution
+    # The nose feels both rows: 2f. A front flank feels its own row's vortices once per
+    # cycle (f), and, in the mean jet's faster stream, both rows' streamwise velocity
+    # (2f): the f line stays at least half the strongest.
     assert abs(peak_hz[P0] - 2 * frequency) <= resolution
+    at_f = np.argmin(np.abs(frequencies - frequency))
+    for sensor in (LEFT[0], RIGHT[0]):
+        assert spectrum[at_f, sensor] >= 0.5 * spectrum[:, sensor].max(), sensor
+        assert abs(peak_hz[sensor] - frequency) <= resolution or abs(
+            peak_hz[sensor] - 2 * frequency) <= resolution
 
 
 def test_nose_stagnation_pressure_without_wake():
@@ -100,23 +106,30 @@ def test_mirror_symmetry_swaps_left_and_right(name, value):
     assert np.abs(plus[LEFT] - plus[RIGHT]).max() > 0.5, 'the state must break the symmetry'
 
 
-def test_distance_effect_is_weak_inside_the_half_span_and_strong_beyond():
-    half_span = SimConfig().fin_span_m / 2
-    assert half_span == pytest.approx(0.05)
-    rms = {d: oscillation(NOMINAL.replace(d=d))[P0] for d in (0.0, 0.02, 0.04, 0.06)}
-    assert abs(rms[0.0] - rms[0.02]) < 0.5 * abs(rms[0.04] - rms[0.06])
-    assert rms[0.06] < rms[0.0]
-    # The oscillation is nearly symmetric in d; the flume's velocity profile gives the sign.
-    above = flow_run(NOMINAL.replace(d=-0.045)).mean(axis=0)
-    below = flow_run(NOMINAL.replace(d=0.045)).mean(axis=0)
-    assert above[P0] - below[P0] > 0.5
+def test_distance_moves_the_nose_mean_strongly_and_the_flanks_less():
+    # The flume study's strongest response: a 15 mm step of d moves the nose's mean HPV
+    # by about 11 Pa (range about 36 Pa over the grid), single-peaked, the flanks much
+    # less; the fin's mean jet (sim/jet.py) is a few cm high, so the nose leaves it.
+    grid = np.arange(-0.045, 0.0451, 0.015)
+    means = np.array([flow_run(NOMINAL.replace(d=d), samples=500).mean(axis=0) for d in grid])
+    ranges = means.max(axis=0) - means.min(axis=0)
+    assert ranges[P0] > 15.0, ranges.round(1)
+    assert np.all(ranges[1:] < 0.5 * ranges[P0]), ranges.round(1)
+    assert ranges[LEFT[0]] > ranges[LEFT[-1]] and ranges[RIGHT[0]] > ranges[RIGHT[-1]]
+    peak = int(means[:, P0].argmax())
+    assert 0 < peak < len(grid) - 1, 'the nose is highest inside the grid, in the jet'
+    # Top and bottom differ: the jet's centre sits below the fin's mid-span.
+    assert abs(means[0, P0] - means[-1, P0]) > 1.0
 
 
 def test_roll_changes_the_flow_pressure_little_but_the_hydrostatics_a_lot():
     gamma = math.radians(10)
     level = flow_run(NOMINAL).mean(axis=0)
     rolled = flow_run(NOMINAL.replace(gamma=gamma)).mean(axis=0)
-    assert np.abs(rolled - level).max() < 0.5
+    # Rolling lifts one flank row and lowers the other in the jet's vertical profile:
+    # about a pascal at 10 deg (the study's flanks respond to roll monotonically).
+    assert np.abs(rolled - level).max() < 2.0
+    assert abs(rolled[P0] - level[P0]) < 0.1, 'the nose is on the roll axis'
     yawed = flow_run(NOMINAL.replace(alpha=gamma)).mean(axis=0)
     assert np.abs(yawed - level).max() > 3.0
 
@@ -145,3 +158,25 @@ def test_accelerometer_reads_gravity_of_the_posture():
     assert tilted.accel_mps2.mean(axis=0) == pytest.approx(expected, abs=0.1)
     assert np.abs(tilted.gyro_radps.mean(axis=0)).max() < 0.02
     assert tilted.accel_mps2.std(axis=0).min() > 0.001, 'the IMU must be noisy'
+
+
+def test_small_simulated_study_matches_the_flume_table(tmp_path):
+    # One short recording per grid value of all seven experiments (81 recordings, about
+    # 3 s): the fidelity check against the study's measured C2 (analysis.fidelity).
+    # Mean rho over 4 seeds was 0.56 to 0.68 (0.45 on the unmodified simulator, seed 11
+    # full size); alpha stays the weak row (docs/simulator.md, limits).
+    from lateral_line_estimator.analysis.fidelity import fidelity
+    from lateral_line_estimator.cli import main
+
+    assert main(['simulate', '--experiment', 'all', '--out', str(tmp_path), '--seed', '7',
+                 '--recordings', '1', '--samples', '100', '--lead-in-s', '1',
+                 '--warmup-s', '3']) == 0
+    report = fidelity(tmp_path)
+    summary = report['summary']
+    assert report['missing'] == []
+    assert summary['mean_rho'] > 0.45, summary
+    for name in ('d', 'phi', 'beta'):
+        assert report['experiments'][name]['rho'] > 0.6, (name, report['experiments'][name])
+    assert 1 / 1.5 < summary['median_ratio'] < 1.5, summary
+    for name in ('d', 'A', 'phi', 'beta'):
+        assert 0.5 < summary['p0_c2_ratio'][name] < 1.5, (name, summary['p0_c2_ratio'])
