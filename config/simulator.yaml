@@ -30,7 +30,7 @@ wake_length_m: 1.2               # m, vortices beyond this flume x are dropped
 
 # --- wake: time-mean thrust jet (sim/jet.py; docs/simulator.md "The mean jet") ---
 jet_velocity_ratio: 1.0          # centreline excess at the trailing edge / its peak lateral speed 2 pi f c sin A
-jet_decay_length_m: 0.5          # m, e-folding of the excess along the street axis (the near-wake jet decays over several chords)
+jet_decay_wavelengths: 2.0       # e-folding of the excess along the street axis, in street wavelengths U_c/f (0.5 m at nominal)
 jet_vertical_sigma_m: 0.02       # m, vertical Gaussian width: a fifth of the 0.1 m span (tip vortices pull the wake to mid-span)
 jet_centre_height_m: -0.01       # m, jet centre below the fin's mid-span: the holding rod's wake sits on its upper half
 head_mixing_length_m: 0.1        # m, skin distance over which a surface streamline from the nose mixes away the jet's total head

@@ -69,7 +69,7 @@ class SimConfig:
 
     # --- wake: time-mean thrust jet (sim/jet.py) ----------------------------------------
     jet_velocity_ratio: float = 1.0          # excess at the trailing edge / (2 pi f c sin A)
-    jet_decay_length_m: float = 0.5          # e-folding of the excess along the axis, m
+    jet_decay_wavelengths: float = 2.0       # e-folding of the excess, in wavelengths U_c/f
     jet_vertical_sigma_m: float = 0.02       # vertical Gaussian width (a fifth of the span), m
     jet_centre_height_m: float = -0.01       # jet centre below the fin's mid-span (rod above), m
     head_mixing_length_m: float = 0.1        # skin distance to forget the nose's total head, m
@@ -107,7 +107,7 @@ class SimConfig:
             raise ValueError('separation_full_rad must exceed separation_onset_rad')
         for name in ('flow_speed_mps', 'water_density_kgpm3', 'fin_chord_m', 'fin_span_m',
                      'core_radius_m', 'shielding_length_m', 'wake_length_m',
-                     'jet_decay_length_m', 'jet_vertical_sigma_m', 'head_mixing_length_m',
+                     'jet_decay_wavelengths', 'jet_vertical_sigma_m', 'head_mixing_length_m',
                      'turbulence_cutoff_hz', 'turbulence_correlation_m', 'water_depth_m',
                      'fin_height_above_bed_m', 'pressure_quantum_pa'):
             if not getattr(self, name) > 0:

@@ -17,7 +17,10 @@ Model (flume frame, SI): on the axis that leaves the fin's mean trailing edge
 
 with ``V_te = 2 pi f c sin(A)`` the trailing edge's peak lateral speed, ``k =
 jet_velocity_ratio``, ``s`` the distance along the axis past the trailing edge (none
-upstream of it), ``n`` the lateral distance from the axis, ``L = jet_decay_length_m``,
+upstream of it), ``n`` the lateral distance from the axis, ``L`` the decay length,
+``jet_decay_wavelengths`` street wavelengths ``U_c / f`` (the vortex loops that carry
+the excess reorganise and spread within a few wavelengths, so a faster-beating fin's jet
+fades sooner),
 ``s_y`` half the row separation combined with the vortex core radius, ``s_z =
 jet_vertical_sigma_m`` and ``z_j = jet_centre_height_m`` (the fin is held at its top by a
 rod: the rod's own wake, a momentum deficit, sits on the jet's upper half and the free
@@ -26,6 +29,7 @@ tip is at the bottom, so the jet's centre lies below the fin's mid-span).
 
 import math
 
+from lateral_line_estimator.sim.wake import convection_speed
 import numpy as np
 
 
@@ -57,8 +61,8 @@ def jet_velocity(points_m, state, config):
     half_rows = chord * abs(math.sin(state.A)) * math.cos(state.phi)
     lateral_sq = half_rows ** 2 + config.core_radius_m ** 2
     vertical = points_m[:, 2] - config.jet_centre_height_m
-    speed = peak * np.where(along > 0.0, np.exp(-np.maximum(along, 0.0)
-                                                / config.jet_decay_length_m), 0.0)
+    decay_m = config.jet_decay_wavelengths * convection_speed(state, config) / state.f
+    speed = peak * np.where(along > 0.0, np.exp(-np.maximum(along, 0.0) / decay_m), 0.0)
     speed = speed * np.exp(-across ** 2 / (2.0 * lateral_sq)
                            - vertical ** 2 / (2.0 * config.jet_vertical_sigma_m ** 2))
     velocity[:, 0] = speed * cos_h
