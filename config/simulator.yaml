@@ -35,11 +35,15 @@ jet_vertical_sigma_m: 0.02       # m, vertical Gaussian width: a fifth of the 0.
 jet_centre_height_m: -0.01       # m, jet centre below the fin's mid-span: the holding rod's wake sits on its upper half
 head_mixing_length_m: 0.1        # m, skin distance over which a surface streamline from the nose mixes away the jet's total head
 
+# --- body pose (docs/simulator.md "The holding rod") ---
+pivot_body_x_m: 0.1              # m, body x of the vertical holding rod the follower turns about (a quarter length ahead of its centre)
+
 # --- body flow ---
 separation_onset_rad: 0.2617993877991494     # 15 deg cross-flow: lee side starts to separate
 separation_full_rad: 0.6981317007977318      # 40 deg cross-flow: lee side fully separated
 separated_pressure_coefficient: -0.6         # base Cp of separated bluff-body flow
 lee_full_cosine: 0.5             # normal within 60 deg of the cross-flow: fully on the lee side
+lee_onset_cosine: -0.17          # separation starts 80 deg from the windward stagnation line (cos 100 deg), so a broadside body's ends separate
 
 # --- MS5803-01BA pressure sensors ---
 osr: 0                           # 0 = finest OSR whose 2 conversions fit one period (4096 at 50 Hz)

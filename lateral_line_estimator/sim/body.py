@@ -50,6 +50,10 @@ class BodyPose:
         centre = np.array([config.fin_chord_m + config.nose_gap_m + a, 0.0, -state.d])
         heading = math.pi + state.alpha
         rotation = Rotation.from_euler('ZYX', [heading, state.beta, state.gamma]).as_matrix()
+        # The holding rod's axis: a point on the body axis that stays put while it turns.
+        pivot_body = np.array([config.pivot_body_x_m, 0.0, 0.0])
+        at_rest = Rotation.from_euler('Z', math.pi).as_matrix()
+        centre = centre + at_rest @ pivot_body - rotation @ pivot_body
         return cls(centre, rotation, heading, config.geometry.semi_axes_m)
 
     def to_flume(self, body_points_m):
@@ -167,7 +171,9 @@ def separation_weight(free_stream_body, normals, config):
     onset = (angle - config.separation_onset_rad) / (
         config.separation_full_rad - config.separation_onset_rad)
     leeward = np.einsum('pk,pk->p', normals, cross) / np.maximum(cross_speed, 1e-12)
-    return _smoothstep(onset) * np.clip(leeward / config.lee_full_cosine, 0.0, 1.0)
+    edge = config.lee_onset_cosine
+    return _smoothstep(onset) * np.clip((leeward - edge) / (config.lee_full_cosine - edge),
+                                        0.0, 1.0)
 
 
 def surface_pressure(inflow_body, free_speed, dphi_dt, normals, factors, separated, config):

@@ -74,11 +74,15 @@ class SimConfig:
     jet_centre_height_m: float = -0.01       # jet centre below the fin's mid-span (rod above), m
     head_mixing_length_m: float = 0.1        # skin distance to forget the nose's total head, m
 
+    # --- body pose ------------------------------------------------------------------
+    pivot_body_x_m: float = 0.1              # body x of the holding rod it turns about, m
+
     # --- body flow ----------------------------------------------------------------
     separation_onset_rad: float = math.radians(15.0)  # cross-flow angle where lee side separates
     separation_full_rad: float = math.radians(40.0)   # fully separated lee side beyond this
     separated_pressure_coefficient: float = -0.6      # base Cp of separated bluff-body flow
     lee_full_cosine: float = 0.5             # normals within 60 deg of the cross-flow: fully lee
+    lee_onset_cosine: float = -0.17          # separation starts 80 deg from the stagnation line
 
     # --- MS5803-01BA pressure sensors --------------------------------------------------
     osr: int = 0                             # 0: the finest OSR whose two conversions fit
@@ -105,6 +109,8 @@ class SimConfig:
                              f'got {self.osr}')
         if not self.separation_full_rad > self.separation_onset_rad:
             raise ValueError('separation_full_rad must exceed separation_onset_rad')
+        if not self.lee_full_cosine > self.lee_onset_cosine:
+            raise ValueError('lee_full_cosine must exceed lee_onset_cosine')
         for name in ('flow_speed_mps', 'water_density_kgpm3', 'fin_chord_m', 'fin_span_m',
                      'core_radius_m', 'shielding_length_m', 'wake_length_m',
                      'jet_decay_wavelengths', 'jet_vertical_sigma_m', 'head_mixing_length_m',

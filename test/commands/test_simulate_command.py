@@ -30,7 +30,8 @@ def test_one_experiment_rows_columns_and_groups(tmp_path):
         assert dataset.sample[rows].tolist() == list(range(12))
     # HPVs are flow pressure: the tare removed atmosphere and hydrostatics.
     assert np.abs(dataset.hpv).max() < 60
-    assert 15 < dataset.hpv[:, 0].mean() < 25, 'the nose sees stagnation plus the wake'
+    # Stagnation (15.3 Pa) raised by the fin's mean jet: about 31 Pa over the d grid.
+    assert 20 < dataset.hpv[:, 0].mean() < 45, 'the nose sees stagnation plus the jet'
     two = [dataset.hpv[dataset.recording == r] for r in (0, 1)]
     assert not np.allclose(two[0], two[1]), 'recordings of one value differ'
 

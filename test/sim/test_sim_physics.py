@@ -163,8 +163,9 @@ def test_accelerometer_reads_gravity_of_the_posture():
 def test_small_simulated_study_matches_the_flume_table(tmp_path):
     # One short recording per grid value of all seven experiments (81 recordings, about
     # 3 s): the fidelity check against the study's measured C2 (analysis.fidelity).
-    # Mean rho over 4 seeds was 0.56 to 0.68 (0.45 on the unmodified simulator, seed 11
-    # full size); alpha stays the weak row (docs/simulator.md, limits).
+    # Mean rho over seeds 7 to 10 was 0.56 to 0.73 (0.45 on the simulator before issue 14,
+    # seed 11 full size); yaw's rho 0.82 to 0.92 since the follower turns about its
+    # holding rod (it was -0.2 turning about its centre).
     from lateral_line_estimator.analysis.fidelity import fidelity
     from lateral_line_estimator.cli import main
 
@@ -174,8 +175,8 @@ def test_small_simulated_study_matches_the_flume_table(tmp_path):
     report = fidelity(tmp_path)
     summary = report['summary']
     assert report['missing'] == []
-    assert summary['mean_rho'] > 0.45, summary
-    for name in ('d', 'phi', 'beta'):
+    assert summary['mean_rho'] > 0.5, summary
+    for name in ('d', 'phi', 'alpha', 'beta'):
         assert report['experiments'][name]['rho'] > 0.6, (name, report['experiments'][name])
     assert 1 / 1.5 < summary['median_ratio'] < 1.5, summary
     for name in ('d', 'A', 'phi', 'beta'):
