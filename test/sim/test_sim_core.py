@@ -8,6 +8,7 @@ import time
 from lateral_line_estimator.geometry import DEFAULT_GEOMETRY
 from lateral_line_estimator.layout import NOMINAL, SENSORS, STATES
 from lateral_line_estimator.sim import FlumeSimulator, MS5803_OSR, Recording, SimConfig
+from lateral_line_estimator.sim.body import BodyPose
 from lateral_line_estimator.sim.noise import PressureSensorNoise
 from lateral_line_estimator.sim.schedule import Schedule
 import numpy as np
@@ -176,3 +177,14 @@ def test_twenty_seconds_simulate_fast():
     print(f'\n20 s of 9 sensors at 50 Hz simulated in {elapsed * 1000:.1f} ms')
     assert len(recording) == 1000
     assert elapsed < 5.0
+
+
+def test_the_body_turns_about_its_holding_rod():
+    config = SimConfig()
+    rod = np.array([[config.pivot_body_x_m, 0.0, 0.0]])
+    level = BodyPose.from_state(NOMINAL, config)
+    turned = BodyPose.from_state(NOMINAL.replace(alpha=0.8, beta=0.3, gamma=-0.5), config)
+    assert turned.to_flume(rod) == pytest.approx(level.to_flume(rod))
+    assert np.linalg.norm(turned.centre_m - level.centre_m) > 0.05, 'the centre moves'
+    nose = level.to_flume([[config.geometry.semi_axes_m[0], 0.0, 0.0]])[0]
+    assert nose[0] == pytest.approx(config.fin_chord_m + config.nose_gap_m)

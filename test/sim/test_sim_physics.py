@@ -92,6 +92,15 @@ def test_wake_sensitivity_falls_from_front_to_back():
     assert np.all(np.diff(shifts[RIGHT]) < 0), shifts[RIGHT]
 
 
+def test_yaw_moves_the_front_flanks_more_than_the_rear():
+    # The follower turns about its holding rod, ahead of its centre: the front sweeps
+    # through the jet and the rear swings wide of it, as in the flume (PL1/PR1 4.5/4.1 Pa
+    # of C2 against 1.2 Pa at the rear).
+    shifts = mean_shift_range('alpha', np.radians([-60, -30, 0, 30, 60]))
+    assert shifts[LEFT[0]] > 1.5 * shifts[LEFT[-1]], shifts.round(1)
+    assert shifts[RIGHT[0]] > 1.5 * shifts[RIGHT[-1]], shifts.round(1)
+
+
 @pytest.mark.parametrize('name, value', [('alpha', math.radians(30)), ('phi', math.radians(15)),
                                          ('alpha', math.radians(70))])
 def test_mirror_symmetry_swaps_left_and_right(name, value):
