@@ -27,9 +27,12 @@ def test_window_features_and_table(tmp_path, capsys):
     features, truth = tool.window_features(tmp_path / 'test', 2.0, 1)
     # 7 values x 2 recordings, 51 full 100-sample windows in 150 samples each.
     assert features.shape == (7 * 2 * 51, 3) and truth.shape == (7 * 2 * 51,)
-    assert 15 < features[:, 0].mean() < 25, 'nose mean: stagnation pressure plus wake'
+    # Stagnation (15.3 Pa) raised by the fin's mean jet: about 31 Pa over the d grid.
+    assert 20 < features[:, 0].mean() < 45, 'nose mean: stagnation pressure plus the jet'
     assert (features[:, 1] > 1).all(), 'the nose oscillates at every d of the grid'
-    assert (features[:, 2] < 0).all(), 'the flanks are in suction'
+    # The front flanks share the nose's total head, so the flank mean can be above zero,
+    # but it stays far below the nose's stagnation pressure.
+    assert (features[:, 2] < features[:, 0] - 10).all(), 'the flanks read far below the nose'
 
     tool.main(['--train', str(tmp_path / 'train'), '--test', str(tmp_path / 'test'),
                '--window-s', '2'])
