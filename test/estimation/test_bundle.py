@@ -52,13 +52,18 @@ def write_manifest(path, manifest):
     write_manifest_checksum(path)
 
 
-def replace_npz(path, state, change, allow_pickle=False):
-    """Rewrite ``<state>.npz`` with ``change(arrays)`` applied; fix its checksum."""
+def replace_npz(path, state, change):
+    """
+    Rewrite ``<state>.npz`` with ``change(arrays)`` applied; fix its checksum.
+
+    ``np.savez`` pickles object arrays by default (numpy 1.26 has no ``allow_pickle``
+    argument there and would store one as an array named so).
+    """
     with np.load(path / f'{state}.npz') as npz:
         arrays = {key: npz[key] for key in npz.files}
     change(arrays)
     buffer = io.BytesIO()
-    np.savez(buffer, allow_pickle=allow_pickle, **arrays)
+    np.savez(buffer, **arrays)
     data = buffer.getvalue()
     set_file_bytes(path, state, data)
 
@@ -161,7 +166,7 @@ def test_pickled_object_array_is_refused(bundle_dir):
     def add_object(arrays):
         arrays['feature_min'] = np.array([object(), 1, 2], dtype=object)
 
-    replace_npz(bundle_dir, 'alpha', add_object, allow_pickle=True)
+    replace_npz(bundle_dir, 'alpha', add_object)
     with pytest.raises(BundleError, match=r'alpha\.npz: not a plain-array \.npz'):
         load_bundle(bundle_dir)
 
