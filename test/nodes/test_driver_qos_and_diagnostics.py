@@ -20,8 +20,8 @@ import rclpy
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, Imu
+from support.driver_io import open_pty, sample_frame
 from support.ros_graph import wait_for
-from test_serial_driver import open_pty, sample_frame
 
 FRAMES = 30
 

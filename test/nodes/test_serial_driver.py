@@ -5,31 +5,18 @@ from pathlib import Path
 import subprocess
 import sys
 import time
-import tty
 import uuid
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from lateral_line_estimator.driver.protocol import encode, Frame
+from lateral_line_estimator.driver.protocol import encode
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array, values_of
 from lateral_line_estimator.nodes.serial_driver import PARAMETERS
 import pytest
 import rclpy
 import rclpy.time
+from support.driver_io import open_pty, sample_frame
 from support.ros_graph import connected, wait_for
 import yaml
-
-
-def open_pty():
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    path = os.ttyname(slave)
-    os.close(slave)
-    return master, path
-
-
-def sample_frame(seq, status=0):
-    return Frame(seq, seq * 20000, tuple(100000 + 100 * k + seq for k in range(9)),
-                 (21.5,) * 9, (0.1, -0.2, 9.807), (0.01, 0.02, -0.03), status)
 
 
 def test_publishes_every_frame_with_one_stamp_and_withholds_invalid_readings(graph):

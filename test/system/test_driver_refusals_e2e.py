@@ -11,20 +11,12 @@ import os
 import subprocess
 import sys
 import time
-import tty
 import uuid
 
 from lateral_line_estimator.driver.protocol import encode, encode_csv, Frame
 from lateral_line_estimator.nodes.diagnostics import values_of
+from support.driver_io import open_pty
 from support.ros_graph import connected, wait_for
-
-
-def open_pty():
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    path = os.ttyname(slave)
-    os.close(slave)
-    return master, path
 
 
 def frame(seq, accel=(0.1, -0.2, 9.807)):

@@ -1,0 +1,21 @@
+"""A raw pseudo-terminal pair and a known board frame, for the driver tests."""
+
+import os
+import tty
+
+from lateral_line_estimator.driver.protocol import Frame
+
+
+def open_pty():
+    """Return ``(master fd, slave path)`` of a new raw pseudo-terminal (the slave closed)."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    path = os.ttyname(slave)
+    os.close(slave)
+    return master, path
+
+
+def sample_frame(seq, status=0):
+    """Return a valid frame whose pressures (Pa) encode the sensor index and ``seq``."""
+    return Frame(seq, seq * 20000, tuple(100000 + 100 * k + seq for k in range(9)),
+                 (21.5,) * 9, (0.1, -0.2, 9.807), (0.01, 0.02, -0.03), status)
