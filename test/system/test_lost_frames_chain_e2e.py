@@ -53,6 +53,8 @@ def test_lost_frames_are_filled_and_f_stays_put(graph, small_bundle, tmp_path):
     # Frames the board dropped become filled samples: drops after the last frame received
     # have no later stamp to show them, and a few more may be lost on the way.
     assert dropped - 5 <= int(values['samples_filled']) <= dropped + 20
-    valid = [value for value in f[-100:] if math.isfinite(value)]
-    assert len(valid) >= 50
+    # Every valid estimate of the session, not only the last ones: on a loaded host the
+    # driver's stamp smoother may restart near the end, and the windows warm up again.
+    valid = [value for value in f if math.isfinite(value)]
+    assert len(valid) >= 100
     assert abs(sorted(valid)[len(valid) // 2] - 0.7) < 0.1
