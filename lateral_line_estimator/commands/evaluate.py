@@ -3,7 +3,10 @@
 
 Each state's model is applied to its experiment's file ``DATA/<state>.csv``; where that
 file is missing and ``DATA/joint.csv`` exists, to the joint-protocol file instead.
-Metrics are in SI units (m, rad, Hz).
+Metrics are in SI units (m, rad, Hz). Beside MAE and R^2 it reports, per state, the
+shares of samples whose error lies within one and within two of the published standard
+deviations (``coverage_1std``, ``coverage_2std``): near 0.68 and 0.95 when the stds
+mean what they say.
 """
 
 import json
@@ -37,7 +40,8 @@ def register(subparsers):
     parser.add_argument('--states', nargs='+', choices=STATES, metavar='STATE',
                         help=f'states to evaluate (default: all the bundle has; {STATES})')
     parser.add_argument('--json', action='store_true',
-                        help='print one JSON object keyed by state (mae, r2, n in SI units)')
+                        help='print one JSON object keyed by state (mae, r2, n in SI units, '
+                             'coverage_1std, coverage_2std)')
     parser.set_defaults(func=run)
 
 
@@ -80,15 +84,23 @@ def evaluate_directory(bundle, data_dir):
 
 
 def _print_table(results, out):
-    print(f'{"state":6} {"file":12} {"n":>7} {"R^2":>7} {"MAE":>10}  MAE per true value',
-          file=out)
+    print(f'{"state":6} {"file":12} {"n":>7} {"R^2":>7} {"MAE":>10} {COVERAGE_HEADER}  '
+          'MAE per true value', file=out)
     for state, metrics in results.items():
         spec = STATE_SPECS[state]
         per_value = ', '.join(f'{spec.to_report(value):g}: {spec.to_report(mae):.3g}'
                               for value, mae in metrics.get('mae_per_value', ()))
         print(f'{state:6} {metrics["file"]:12} {metrics["n"]:7d} {metrics["r2"]:7.3f} '
-              f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3}  '
-              f'[{spec.report_unit}] {per_value}', file=out)
+              f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3} '
+              f'{_coverage_columns(metrics)}  [{spec.report_unit}] {per_value}', file=out)
+
+
+#: Header of the coverage columns: the shares of |error| within 1 and 2 published stds.
+COVERAGE_HEADER = f'{"<=1std":>6} {"<=2std":>6}'
+
+
+def _coverage_columns(metrics):
+    return f'{metrics["coverage_1std"]:6.2f} {metrics["coverage_2std"]:6.2f}'
 
 
 def _print_report(estimates, results, bundle, out):
@@ -103,17 +115,18 @@ def _print_report(estimates, results, bundle, out):
         for state, flags in estimates.flags.items():
             print(f'{state:6} {int((flags == 0).sum()):7d} valid estimates', file=out)
         return
-    print(f'{"state":6} {"n":>7} {"R^2":>7} {"MAE":>10}  left out (lead-in, warm-up, '
-          'flagged, no truth)  MAE per true value', file=out)
+    print(f'{"state":6} {"n":>7} {"R^2":>7} {"MAE":>10} {COVERAGE_HEADER}  left out '
+          '(lead-in, warm-up, flagged, no truth)  MAE per true value', file=out)
     for state, metrics in results.items():
         spec = STATE_SPECS[state]
         excluded = metrics['excluded']
         per_value = ', '.join(f'{spec.to_report(value):g}: {spec.to_report(mae):.3g}'
                               for value, mae in metrics['mae_per_value'])
         print(f'{state:6} {metrics["n"]:7d} {metrics["r2"]:7.3f} '
-              f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3}  '
-              f'{excluded["lead_in"]}, {excluded["warm_up"]}, {excluded["flagged"]}, '
-              f'{excluded["no_truth"]}  [{spec.report_unit}] {per_value}', file=out)
+              f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3} '
+              f'{_coverage_columns(metrics)}  {excluded["lead_in"]}, {excluded["warm_up"]}, '
+              f'{excluded["flagged"]}, {excluded["no_truth"]}  [{spec.report_unit}] '
+              f'{per_value}', file=out)
 
 
 def evaluate_bag_command(bundle, args):

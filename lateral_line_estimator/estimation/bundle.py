@@ -30,6 +30,7 @@ import zipfile
 from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.estimation.forest import COUNTS, NODE_ARRAYS, PackedForest
 from lateral_line_estimator.estimation.pretreatment import PretreatmentSettings
+from lateral_line_estimator.estimation.uncertainty import StdCalibration, UNCALIBRATED
 from lateral_line_estimator.layout import SENSORS, STATE_SPECS, STATES
 import numpy as np
 
@@ -70,7 +71,9 @@ class StateModel:
     range of each feature (Pa for HPVs); ``state_min``/``state_max`` the training range
     of the state in its unit; ``metrics`` the grouped-CV and in-sample figures;
     ``hyperparameters`` the forest's size limits and seed; ``selection`` how the
-    sensors were chosen; ``dataset`` the experiment file it was trained on.
+    sensors were chosen; ``dataset`` the experiment file it was trained on;
+    ``uncertainty`` how its published std follows from the tree spread
+    (``estimation.uncertainty``), with how it was fitted in ``uncertainty_fit``.
     """
 
     state: str
@@ -86,10 +89,17 @@ class StateModel:
     selection: dict = field(default_factory=dict)
     dataset: dict = field(default_factory=dict)
     description: str = ''
+    uncertainty: StdCalibration = UNCALIBRATED
+    uncertainty_fit: dict = field(default_factory=dict)
 
     def predict(self, features):
         """Return the state (n,) in its SI unit for feature rows (n, k)."""
         return self.forest.predict(features)
+
+    def predict_with_std(self, features):
+        """Return the state (n,) and its calibrated std (n,), SI units, for rows (n, k)."""
+        mean, tree_std = self.forest.predict_with_std(features)
+        return mean, self.uncertainty.apply(tree_std)
 
 
 @dataclass(frozen=True)
@@ -329,6 +339,18 @@ def _load_state(path, state, entry, available_sensors, manifest_check, budget):
             manifest_check.get(entry, key, dict, where)
     if 'description' in entry:
         manifest_check.get(entry, 'description', str, where)
+    uncertainty, uncertainty_fit = UNCALIBRATED, {}
+    if 'uncertainty' in entry:
+        uncertainty_fit = manifest_check.get(entry, 'uncertainty', dict, where)
+        try:
+            uncertainty = StdCalibration.from_dict(uncertainty_fit)
+        except (KeyError, TypeError, ValueError) as error:
+            manifest_check.fail(f'{where}.uncertainty: needs std_scale > 0 and std_floor >= 0 '
+                                f'({error})')
+        span = PLAUSIBLE_STATE_RANGE[unit][1] - PLAUSIBLE_STATE_RANGE[unit][0]
+        manifest_check.require(uncertainty.floor <= span and uncertainty.scale <= 1e6,
+                               f'{where}.uncertainty: std_floor {uncertainty.floor} {unit} or '
+                               f'std_scale {uncertainty.scale} is implausibly large')
     arrays, check = _load_npz(path / file_name, manifest_check.get(entry, 'sha256', str, where),
                               budget)
     for key, expected in (('feature_min', feature_min), ('feature_max', feature_max)):
@@ -356,7 +378,8 @@ def _load_state(path, state, entry, available_sensors, manifest_check, budget):
         feature_max=feature_max, state_min=float(state_min), state_max=float(state_max),
         metrics=entry.get('metrics', {}), hyperparameters=entry.get('hyperparameters', {}),
         selection=entry.get('selection', {}), dataset=entry.get('dataset', {}),
-        description=entry.get('description', ''))
+        description=entry.get('description', ''), uncertainty=uncertainty,
+        uncertainty_fit=uncertainty_fit)
 
 
 def load_bundle(path, states=None, available_sensors=SENSORS):

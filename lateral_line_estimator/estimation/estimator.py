@@ -239,6 +239,9 @@ class OnlineEstimator:
         #: replaces it with scikit-learn's.
         self.predict = ForestSet(
             {state: model.forest for state, model in self._models.items()}).predict_vector
+        # Per state, the calibration from tree spread to published std (bundle's manifest).
+        self._std_scale = np.array([model.uncertainty.scale for model in self._models.values()])
+        self._std_floor = np.array([model.uncertainty.floor for model in self._models.values()])
         self.max_gap_ns = int(max_gap_s * 1e9)
         #: Stream gaps longer than ``max_gap_s`` seen so far.
         self.gaps = 0
@@ -397,7 +400,8 @@ class OnlineEstimator:
         self.last_features = {state: joined[where]
                               for state, where in zip(self.states, self._slices)}
         # One pass over every state's trees; non-finite features give NaN, unused.
-        means, stds = self.predict(joined)
+        means, tree_stds = self.predict(joined)
+        stds = np.sqrt(np.square(self._std_scale * tree_stds) + np.square(self._std_floor))
         estimates = {}
         for row, state in enumerate(self.states):
             if vectors[row] is None:

@@ -136,8 +136,9 @@ def bag_metrics(estimates):
     """
     Return {state: metrics} over the usable frames of a bag with ground truth.
 
-    Each entry holds ``mae``, ``r2``, ``n`` and ``mae_per_value`` (SI units; see
-    :func:`evaluation.regression_metrics`, NaN when no frame is usable) and ``excluded``:
+    Each entry holds ``mae``, ``r2``, ``n``, ``coverage_1std``, ``coverage_2std`` (the
+    published stds against the errors) and ``mae_per_value`` (SI units; see
+    :func:`metrics.regression_metrics`, NaN when no frame is usable) and ``excluded``:
     the frames left out as ``lead_in``, ``warm_up``, ``flagged`` and ``no_truth``.
     """
     if not estimates.has_truth:
@@ -154,9 +155,11 @@ def bag_metrics(estimates):
         no_truth = ~lead_in & ~warm_up & ~flagged & ~np.isfinite(truth)
         usable = ~(lead_in | warm_up | flagged | no_truth)
         if usable.any():
-            metrics = regression_metrics(truth[usable], values[usable])
+            metrics = regression_metrics(truth[usable], values[usable],
+                                         std=estimates.stds[state][usable])
         else:
-            metrics = {'mae': math.nan, 'r2': math.nan, 'n': 0, 'mae_per_value': []}
+            metrics = {'mae': math.nan, 'r2': math.nan, 'n': 0, 'coverage_1std': math.nan,
+                       'coverage_2std': math.nan, 'mae_per_value': []}
         metrics['excluded'] = {'lead_in': int(lead_in.sum()), 'warm_up': int(warm_up.sum()),
                                'flagged': int(flagged.sum()), 'no_truth': int(no_truth.sum())}
         results[state] = metrics

@@ -51,6 +51,7 @@ def _state_entry(model, file_name, digest):
         'selection': model.selection,
         'metrics': model.metrics,
         'dataset': model.dataset,
+        'uncertainty': {**model.uncertainty_fit, **model.uncertainty.to_dict()},
     }
 
 

@@ -3,11 +3,15 @@ Accuracy metrics of state estimates, shared by training, evaluation and bag eval
 
 Metrics are in the state's SI unit (m, rad, Hz): ``mae`` the mean absolute error,
 ``r2`` the coefficient of determination, ``n`` the sample count and ``mae_per_value``
-the MAE of the samples at each true value (the study's per-value check).
+the MAE of the samples at each true value (the study's per-value check). Given the
+estimates' standard deviations, ``coverage_1std`` and ``coverage_2std`` are the shares
+of samples with ``|error| <= 1 std`` and ``<= 2 std`` (about 0.68 and 0.95 when the stds
+mean what they say).
 """
 
 from lateral_line_estimator.layout import IMU_COLUMNS
 from lateral_line_estimator.offline.samples import dataset_features, state_values
+from lateral_line_estimator.offline.uncertainty import coverage
 import numpy as np
 from sklearn.metrics import mean_absolute_error, r2_score
 
@@ -28,11 +32,13 @@ def mae_per_value(truth, estimate, decimals=9):
             for value, total, count in zip(values, sums, counts)}
 
 
-def regression_metrics(truth, estimate, per_value=True):
+def regression_metrics(truth, estimate, per_value=True, std=None):
     """
-    Return ``{'mae', 'r2', 'n'[, 'mae_per_value']}`` of ``estimate`` against ``truth``.
+    Return ``{'mae', 'r2', 'n'[, 'coverage_1std', 'coverage_2std'][, 'mae_per_value']}``.
 
-    ``mae_per_value`` is a list of ``[true value, MAE]`` pairs (JSON keeps it exact).
+    ``estimate`` against ``truth``, both (n,); ``std`` (n,) the estimates' standard
+    deviations, if any. ``mae_per_value`` is a list of ``[true value, MAE]`` pairs (JSON
+    keeps it exact).
     """
     truth = np.asarray(truth, dtype=float)
     estimate = np.asarray(estimate, dtype=float)
@@ -43,6 +49,8 @@ def regression_metrics(truth, estimate, per_value=True):
                'r2': float(r2_score(truth, estimate)) if len(np.unique(truth)) > 1
                else float('nan'),
                'n': int(len(truth))}
+    if std is not None:
+        metrics.update({f'coverage_{k}std': coverage(estimate - truth, std, k) for k in (1, 2)})
     if per_value:
         metrics['mae_per_value'] = [[value, mae] for value, mae
                                     in mae_per_value(truth, estimate).items()]
@@ -52,6 +60,8 @@ def regression_metrics(truth, estimate, per_value=True):
 def evaluate_model(model, dataset, rate_hz, state=None):
     """
     Return :func:`regression_metrics` of one :class:`StateModel` on a dataset.
+
+    The coverage figures use the model's calibrated std, as the estimator publishes it.
 
     ``dataset`` is a study experiment file or a joint file (``datasets.read_dataset``)
     holding smoothed HPVs; features are formed recording by recording exactly as in
@@ -66,4 +76,5 @@ def evaluate_model(model, dataset, rate_hz, state=None):
     features = dataset_features(dataset, model.features, rate_hz)
     keep = np.isfinite(features).all(axis=1)
     truth = state_values(dataset, state or model.state)[keep]
-    return regression_metrics(truth, model.predict(features[keep]), per_value=dataset.swept)
+    estimate, std = model.predict_with_std(features[keep])
+    return regression_metrics(truth, estimate, per_value=dataset.swept, std=std)

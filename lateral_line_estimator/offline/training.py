@@ -4,13 +4,15 @@ Training of the per-state random forests, and the bundle the robot loads.
 Each state's forest is trained on its experiment's smoothed HPVs through the same
 feature code the estimator runs (:mod:`lateral_line_estimator.estimation.features`), on the state's
 ranked M_r sensors. Metrics are recorded both the study's way (in-sample) and ours
-(grouped cross-validation: whole recordings held out), in the state's SI unit.
+(grouped cross-validation: whole recordings held out), in the state's SI unit. The
+held-out predictions also calibrate each state's published std (``offline.uncertainty``).
 """
 
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from lateral_line_estimator.estimation.bundle import StateModel
+from lateral_line_estimator.estimation.uncertainty import UNCALIBRATED
 from lateral_line_estimator.layout import STATE_SPECS
 from lateral_line_estimator.offline.metrics import regression_metrics
 from lateral_line_estimator.offline.parallel import workers
@@ -18,6 +20,7 @@ from lateral_line_estimator.offline.samples import (dataset_features, dataset_ra
                                                     recording_folds, recording_groups,
                                                     state_values)
 from lateral_line_estimator.offline.sklearn_forest import pack_sklearn
+from lateral_line_estimator.offline.uncertainty import fit_std_calibration
 import numpy as np
 from sklearn.ensemble import RandomForestRegressor
 from sklearn.model_selection import cross_val_predict, GroupKFold
@@ -111,12 +114,16 @@ def _fit_task(n_features, settings, random_state, features, values, folds, held_
     """
     Fit one forest on the rows outside fold ``held_out``, or on all rows if it is None.
 
-    Returns the fitted forest (all rows), or its predictions (SI) of the held-out rows.
+    Returns the fitted forest (all rows), or its predictions (SI) of the held-out rows
+    with the spread of its trees around them (the std the calibration starts from).
     """
     train = np.ones(len(values), dtype=bool) if held_out is None else folds != held_out
     forest = make_forest(n_features, settings, random_state).fit(features[train],
                                                                  values[train])
-    return forest if held_out is None else forest.predict(features[~train])
+    if held_out is None:
+        return forest
+    trees = np.array([tree.predict(features[~train]) for tree in forest.estimators_])
+    return trees.mean(axis=0), trees.std(axis=0)
 
 
 def train_state_models(dataset, state, candidates, settings=ForestSettings(), random_state=0,
@@ -161,12 +168,16 @@ def _state_model(dataset, state, spec, settings, random_state, selection, datase
     forest = next(fits)
     per_value = dataset.swept
     metrics = {'in_sample': regression_metrics(values, forest.predict(features), per_value)}
+    uncertainty, uncertainty_fit = UNCALIBRATED, {'method': 'none: trained without '
+                                                            'cross-validation'}
     if len(held_out):
-        predicted = np.empty(len(values))
+        predicted, tree_std = np.empty(len(values)), np.empty(len(values))
         for fold in held_out:
-            predicted[folds == fold] = next(fits)
-        metrics['grouped_cv'] = {**regression_metrics(values, predicted, per_value),
-                                 'n_splits': len(held_out)}
+            predicted[folds == fold], tree_std[folds == fold] = next(fits)
+        uncertainty, uncertainty_fit = fit_std_calibration(predicted - values, tree_std)
+        metrics['grouped_cv'] = {
+            **regression_metrics(values, predicted, per_value, uncertainty.apply(tree_std)),
+            'n_splits': len(held_out)}
     state_spec = STATE_SPECS[state]
     return StateModel(
         state=state, unit=state_spec.unit, description=state_spec.description,
@@ -178,7 +189,8 @@ def _state_model(dataset, state, spec, settings, random_state, selection, datase
                          'bootstrap': settings.bootstrap, 'random_state': random_state},
         selection=dict(selection or {}),
         dataset={'file': dataset_name, 'rows': int(len(values)),
-                 'recordings': int(len(np.unique(recording_groups(dataset))))})
+                 'recordings': int(len(np.unique(recording_groups(dataset))))},
+        uncertainty=uncertainty, uncertainty_fit=uncertainty_fit)
 
 
 def train_state_model(dataset, state, spec, settings=ForestSettings(), random_state=0,

@@ -52,7 +52,8 @@ def test_json_report_per_state(bundle_and_data, capsys):
     assert 0 < report['alpha']['mae'] < 0.3
     assert len(report['alpha']['mae_per_value']) == 19
     for metrics in report.values():
-        assert {'mae', 'r2', 'n'} <= set(metrics)
+        assert {'mae', 'r2', 'n', 'coverage_1std', 'coverage_2std'} <= set(metrics)
+        assert 0 <= metrics['coverage_1std'] <= metrics['coverage_2std'] <= 1
     # Every joint recording has values of its own: no per-value list of one entry each.
     assert 'mae_per_value' not in report['beta']
 
@@ -63,6 +64,7 @@ def test_table_report_and_state_choice(bundle_and_data, capsys):
                      '--states', 'alpha']) == 0
     out = capsys.readouterr().out
     assert 'simulated' in out and 'alpha' in out and 'beta' not in out and 'deg' in out
+    assert '<=1std <=2std' in out
 
 
 def test_refuses_data_pretreated_otherwise(bundle_and_data, tmp_path, capsys):

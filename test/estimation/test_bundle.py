@@ -8,6 +8,7 @@ from lateral_line_estimator.estimation.bundle import (BundleError, FORMAT_VERSIO
                                                       StateModel)
 from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.estimation.pretreatment import PretreatmentSettings
+from lateral_line_estimator.estimation.uncertainty import StdCalibration, UNCALIBRATED
 from lateral_line_estimator.layout import SENSORS
 from lateral_line_estimator.offline.bundle_writer import write_bundle, write_manifest_checksum
 from lateral_line_estimator.offline.sklearn_forest import pack_sklearn
@@ -95,6 +96,32 @@ def test_round_trip_keeps_forests_specs_and_settings(bundle_dir):
     np.testing.assert_allclose(loaded.predict(probe), forest.predict(probe), rtol=0, atol=1e-9)
     only = load_bundle(bundle_dir, states=['alpha'])
     assert list(only.models) == ['alpha']
+
+
+def test_std_calibration_round_trips_and_is_checked(bundle_dir):
+    assert load_bundle(bundle_dir).models['alpha'].uncertainty == UNCALIBRATED
+    manifest = read_manifest(bundle_dir)
+    # A bundle written before calibrations existed has no entry: the raw tree spread.
+    del manifest['states']['A']['uncertainty']
+    manifest['states']['alpha']['uncertainty'] = {'std_scale': 2.5, 'std_floor': 0.01,
+                                                  'method': 'by hand'}
+    write_manifest(bundle_dir, manifest)
+    bundle = load_bundle(bundle_dir)
+    assert bundle.models['A'].uncertainty == UNCALIBRATED
+    model = bundle.models['alpha']
+    assert model.uncertainty == StdCalibration(2.5, 0.01)
+    assert model.uncertainty_fit['method'] == 'by hand'
+    probe = np.random.default_rng(3).normal(0.0, 5.0, (20, 3))
+    mean, std = model.predict_with_std(probe)
+    _, tree_std = model.forest.predict_with_std(probe)
+    np.testing.assert_allclose(std, np.hypot(2.5 * tree_std, 0.01))
+    for bad, problem in (({'std_scale': 0.0, 'std_floor': 0.0}, 'std_scale > 0'),
+                         ({'std_scale': 1.0}, 'std_scale > 0'),
+                         ({'std_scale': 1.0, 'std_floor': 100.0}, 'implausibly large')):
+        manifest['states']['alpha']['uncertainty'] = bad
+        write_manifest(bundle_dir, manifest)
+        with pytest.raises(BundleError, match=rf'states\.alpha\.uncertainty: .*{problem}'):
+            load_bundle(bundle_dir)
 
 
 def test_npz_files_load_without_pickle(bundle_dir):

@@ -8,6 +8,7 @@ from lateral_line_estimator.estimation.estimator import (EstimateFlag, OnlineEst
                                                          PredictionAggregator, SensorFrame)
 from lateral_line_estimator.estimation.pretreatment import SmoothingSettings
 from lateral_line_estimator.estimation.settings import EstimatorSettings
+from lateral_line_estimator.estimation.uncertainty import StdCalibration
 from lateral_line_estimator.layout import NOMINAL, SENSORS
 from lateral_line_estimator.offline.sklearn_forest import to_sklearn
 import numpy as np
@@ -68,6 +69,24 @@ def test_estimates_equal_scikit_learn_on_recorded_and_random_inputs(bundle, reco
             stds = np.array([results[i].estimates[state].std for i in rows])
             assert np.max(np.abs(values - expected)) <= 1e-9
             np.testing.assert_allclose(stds, per_tree.std(axis=0), rtol=1e-9, atol=1e-12)
+
+
+def test_published_std_is_the_bundles_calibration_of_the_tree_spread(bundle, recording):
+    calibration = StdCalibration(scale=3.0, floor=0.02)
+    calibrated = dataclasses.replace(bundle, models={
+        state: dataclasses.replace(model, uncertainty=calibration)
+        for state, model in bundle.models.items()})
+    frames = frames_of(recording)
+    raw = run(OnlineEstimator(bundle, aggregation='none'), frames)
+    published = run(OnlineEstimator(calibrated, aggregation='none'), frames)
+    rows = range(TARE_SAMPLES + max(WARMUP.values()), len(frames))
+    for state in SPECS:
+        tree_std = np.array([raw[i].estimates[state].std for i in rows])
+        std = np.array([published[i].estimates[state].std for i in rows])
+        assert np.isfinite(std).all()
+        np.testing.assert_allclose(std, np.hypot(3.0 * tree_std, 0.02), rtol=1e-12)
+        assert [raw[i].estimates[state].value for i in rows] == \
+            [published[i].estimates[state].value for i in rows]
 
 
 def test_tare_then_warm_up_flags(bundle, recording):

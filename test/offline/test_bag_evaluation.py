@@ -92,6 +92,10 @@ def test_metrics_leave_out_the_lead_in_and_the_warm_up_and_count_them(estimates)
         usable = (estimates.flags[state] == 0) & estimates.flow_on
         assert entry['n'] <= usable.sum()
     alpha = metrics['alpha']
+    # Shares of the published stds over the same usable frames as the MAE.
+    for share in (alpha['coverage_1std'], alpha['coverage_2std']):
+        assert share * alpha['n'] == pytest.approx(round(share * alpha['n']))
+    assert 0 < alpha['coverage_1std'] <= alpha['coverage_2std'] <= 1
     assert [value for value, _ in alpha['mae_per_value']] == pytest.approx(list(SWEEP_VALUES))
     assert alpha['mae'] < 8 * DEG and alpha['r2'] > 0.7
     # A held fin amplitude: a single true value, so R^2 is undefined. The A model saw

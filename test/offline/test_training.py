@@ -6,6 +6,7 @@ from lateral_line_estimator import cli
 from lateral_line_estimator.estimation.bundle import load_bundle
 from lateral_line_estimator.estimation.features import features_from_recording, FeatureSpec
 from lateral_line_estimator.estimation.pretreatment import StreamPretreatment
+from lateral_line_estimator.estimation.uncertainty import UNCALIBRATED
 from lateral_line_estimator.layout import NOMINAL, SENSORS
 from lateral_line_estimator.offline.datasets import read_dataset
 from lateral_line_estimator.offline.samples import (dataset_features, pretreatment_of,
@@ -68,6 +69,26 @@ def test_train_state_model_records_both_metrics(study_dir):
         train_state_model(dataset, 'd', spec, ForestSettings(2), cv_splits=0)
 
 
+def test_training_calibrates_the_std_on_held_out_recordings(study_dir):
+    dataset = read_dataset(study_dir / 'alpha.csv')
+    spec = FeatureSpec('sample', ('P0', 'PL1', 'PR1', 'PL2'))
+    model = train_state_model(dataset, 'alpha', spec, ForestSettings(8, max_leaf_nodes=128),
+                              cv_splits=2)
+    grouped = model.metrics['grouped_cv']
+    # Fitted on the out-of-fold errors, so it covers them as a normal error would.
+    assert grouped['coverage_1std'] == pytest.approx(0.683, abs=0.02)
+    assert 0.9 <= grouped['coverage_2std'] <= 0.98
+    assert model.uncertainty_fit['coverage_1std'] == pytest.approx(grouped['coverage_1std'])
+    assert model.uncertainty.scale != 1.0 or model.uncertainty.floor > 0
+    mean, std = model.predict_with_std(dataset.hpv[:5, [0, 1, 5, 2]])
+    _, tree_std = model.forest.predict_with_std(dataset.hpv[:5, [0, 1, 5, 2]])
+    np.testing.assert_allclose(std, np.hypot(model.uncertainty.scale * tree_std,
+                                             model.uncertainty.floor))
+    uncalibrated = train_state_model(dataset, 'alpha', spec, ForestSettings(2), cv_splits=0)
+    assert uncalibrated.uncertainty == UNCALIBRATED
+    assert uncalibrated.uncertainty_fit['method'].startswith('none')
+
+
 def test_train_command_writes_a_loadable_bundle(study_dir, tmp_path, capsys):
     out = tmp_path / 'models'
     assert cli.main(['train', '--data', str(study_dir), '--out', str(out), '--states', 'alpha',
@@ -85,6 +106,9 @@ def test_train_command_writes_a_loadable_bundle(study_dir, tmp_path, capsys):
     assert entry['hyperparameters']['max_leaf_nodes'] == 64
     assert entry['selection'] == {'source': 'given', 'm_r': 3}
     assert entry['dataset']['file'] == 'alpha.csv'
+    assert entry['uncertainty']['std_scale'] == bundle.models['alpha'].uncertainty.scale
+    assert entry['uncertainty']['std_floor'] == bundle.models['alpha'].uncertainty.floor
+    assert 'out-of-fold' in entry['uncertainty']['method']
     assert manifest['dataset']['pretreatment_json']['seed'] == 3
     assert 'grouped-CV R^2' in capsys.readouterr().out
 
