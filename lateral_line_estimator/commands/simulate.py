@@ -2,7 +2,8 @@
 ``lateral-line simulate``: write the study's datasets from the flume simulator.
 
 ``--experiment all`` writes the seven study files (``DIR/<state>.csv``), ``joint`` the
-joint-protocol file, with ``DIR/pretreatment.json`` recording how the HPVs were formed.
+joint-protocol file (with ``--joint-with-study`` also holding the study's recordings), with
+``DIR/pretreatment.json`` recording how the HPVs were formed.
 """
 
 import json
@@ -14,7 +15,7 @@ from lateral_line_estimator.offline.datasets import (JOINT_EXPERIMENT, read_meta
                                                      write_metadata, write_study)
 from lateral_line_estimator.sim.config import SimConfig
 from lateral_line_estimator.sim.study import (experiment_jobs, joint_jobs, simulate_table,
-                                              StudyProtocol)
+                                              study_as_joint_jobs, StudyProtocol)
 from tqdm import tqdm
 
 HPV_DEFINITION = (
@@ -53,6 +54,10 @@ def register(subparsers):
     parser.add_argument('--joint-recordings', type=int, default=200,
                         help='recordings of the joint file, each a random draw of all seven '
                              'states inside their grid ranges (default 200)')
+    parser.add_argument('--joint-with-study', action='store_true',
+                        help="add the study experiments' recordings (--recordings per grid "
+                             'value, the other states nominal) to the joint file, all seven '
+                             'values per row: for a bundle that knows both settings')
     parser.add_argument('--config', type=Path, metavar='YAML',
                         help='simulator constants to override (config/simulator.yaml lists '
                              'them, SI units)')
@@ -109,7 +114,11 @@ def run(args):
     if args.experiment == JOINT_EXPERIMENT:
         if args.joint_recordings < 1:
             raise ValueError(f'--joint-recordings must be at least 1, got {args.joint_recordings}')
-        plan = {JOINT_EXPERIMENT: joint_jobs(args.joint_recordings, protocol)}
+        plan = {JOINT_EXPERIMENT: joint_jobs(args.joint_recordings, protocol)
+                + (study_as_joint_jobs(protocol) if args.joint_with_study else [])}
+    elif args.joint_with_study:
+        raise ValueError('--joint-with-study adds to the joint file: use it with '
+                         f'--experiment {JOINT_EXPERIMENT}')
     else:
         names = STATES if args.experiment == 'all' else (args.experiment,)
         plan = {name: experiment_jobs(name, protocol) for name in names}
@@ -129,6 +138,8 @@ def run(args):
                             table.hpv, imu)
             files[name] = {'file': path.name, 'rows': len(table.sample),
                            'recordings': len(jobs)}
+            if name == JOINT_EXPERIMENT:
+                files[name]['study_recordings'] = len(jobs) - args.joint_recordings
             tqdm.write(f'{path}: {len(table.sample)} rows, {len(jobs)} recordings')
     metadata['experiments'].update(files)
     write_metadata(args.out, metadata)

@@ -138,6 +138,18 @@ def joint_jobs(count, protocol):
     return jobs
 
 
+def study_as_joint_jobs(protocol):
+    """
+    Return the recordings of all seven study experiments as joint jobs (seven values each).
+
+    The same recordings as :func:`experiment_jobs` (same seeds), labelled with every
+    state's value instead of the swept one's: a joint file that holds them teaches a
+    model the study's one-at-a-time setting besides the random draws.
+    """
+    return [(state, seed, state.as_array()) for name in STATES
+            for state, seed, _ in experiment_jobs(name, protocol)]
+
+
 def simulate_table(jobs, protocol, config=SimConfig(), progress=None):
     """
     Simulate the recordings of ``jobs`` (from the ``*_jobs`` helpers) into a :class:`Table`.

@@ -85,6 +85,30 @@ def test_joint_draws_every_state_inside_its_grid(tmp_path):
     assert len({tuple(rows[0]) for rows in per_recording}) == 4
 
 
+def test_joint_with_study_adds_the_study_recordings_with_all_seven_values(tmp_path):
+    assert simulate(tmp_path / 'joint', '--experiment', 'joint', '--joint-recordings', '3',
+                    '--recordings', '1', '--joint-with-study') == 0
+    assert simulate(tmp_path / 'study', '--experiment', 'all', '--recordings', '1') == 0
+    joint = read_dataset(tmp_path / 'joint' / 'joint.csv')
+    grid_values = sum(len(spec.grid) for spec in STATE_SPECS.values())
+    assert len(np.unique(joint.recording)) == 3 + grid_values
+    entry = joint.metadata['experiments']['joint']
+    assert entry['recordings'] == 3 + grid_values and entry['study_recordings'] == grid_values
+    # After the random draws come the study files' recordings, in STATES order: the same
+    # HPVs, labelled with the swept value and every other state at its nominal value.
+    nominal = np.array([STATE_SPECS[name].nominal for name in STATES])
+    rows = joint.recording >= 3
+    studies = [read_dataset(tmp_path / 'study' / f'{name}.csv') for name in STATES]
+    np.testing.assert_array_equal(joint.hpv[rows], np.vstack([s.hpv for s in studies]))
+    expected = np.repeat(nominal[None], rows.sum(), axis=0)
+    start = 0
+    for column, study in enumerate(studies):
+        expected[start:start + len(study), column] = study.values
+        start += len(study)
+    np.testing.assert_allclose(joint.values[rows], expected, rtol=0, atol=1e-12)
+    assert simulate(tmp_path / 'bad', '--experiment', 'd', '--joint-with-study') == 1
+
+
 def test_config_override_and_conflicting_directory(tmp_path, capsys):
     config = tmp_path / 'fast.yaml'
     config.write_text('flow_speed_mps: 0.25\n')
@@ -123,7 +147,8 @@ def test_help_explains_every_option_with_units():
     subparsers = next(action for action in parser._actions if action.dest == 'command')
     text = subparsers.choices['simulate'].format_help()
     for option in ('--experiment', '--out', '--seed', '--recordings', '--samples', '--rate-hz',
-                   '--config', '--imu', '--joint-recordings', '--lead-in-s', '--warmup-s'):
+                   '--config', '--imu', '--joint-recordings', '--joint-with-study',
+                   '--lead-in-s', '--warmup-s'):
         assert option in text
     for unit in ('Hz', 'in s', 'm/s^2', 'rad/s'):
         assert unit in text
