@@ -3,12 +3,14 @@ Fitting a state's :class:`~lateral_line_estimator.estimation.uncertainty.StdCali
 
 The calibration is fitted on held-out predictions (training's grouped cross-validation:
 whole recordings the forest never saw), so that the published std means what a
-controller takes it to mean: about 68 % of the errors within one std and about 95 %
-within two, as for a normal error. For each floor on a grid the scale is found that
-puts 68.3 % of the held-out errors within one std; of those pairs the one whose
-two-std share is nearest 95.4 % wins. Matching the two shares directly, rather than a
-normal likelihood, keeps a few gross errors (a window that caught the wrong harmonic)
-from inflating every std.
+controller takes it to mean: about 68 % of the errors within one std and 95 % within
+two, as for a normal error. Forest errors are heavier-tailed than normal: a std that
+puts 68.3 % within one leaves only 83 to 91 % within two on the study's data. So the
+fit looks over a grid of scales and floors for the pair whose two shares lie nearest
+the normal ones, each share's miss counted in units of its tolerance (0.1 for the
+one-std share, 0.04 for the two-std share: the 0.6-0.8 and 0.9-0.98 a controller can
+live with). Matching the shares, rather than a normal likelihood, keeps a few gross
+errors (a window that caught the wrong harmonic) from inflating every std.
 """
 
 from lateral_line_estimator.estimation.uncertainty import StdCalibration, UNCALIBRATED
@@ -16,15 +18,19 @@ import numpy as np
 
 #: Shares of a normal error within one and two standard deviations.
 TARGET_COVERAGE = (0.6827, 0.9545)
+#: How far each share may miss, in the objective's units (see the module docstring).
+COVERAGE_TOLERANCE = (0.1, 0.04)
+#: Scales tried, as multiples of the one that alone puts 68.3 % within one tree spread.
+_SCALE_FACTORS = 10.0 ** np.linspace(-0.5, 0.5, 61)
 #: Floors tried, as fractions of the errors' 68.3 % quantile (with a scale near 0 that
 #: quantile alone would be the std).
-_FLOOR_FRACTIONS = np.linspace(0.0, 1.0, 41)
+_FLOOR_FRACTIONS = np.linspace(0.0, 1.0, 21)
 #: Held-out rows used at most (every k-th): enough for shares to 0.01, fast.
 _MAX_ROWS = 50_000
 #: How the fit is described in the manifest.
 METHOD = ('std = sqrt((std_scale * tree_std)^2 + std_floor^2), fitted on the grouped '
-          'cross-validation out-of-fold predictions so that 68.3 % of the errors lie within '
-          'one std and as near 95.4 % as possible within two')
+          'cross-validation out-of-fold predictions: the pair whose shares of errors within '
+          'one and two stds lie nearest 68.3 % and 95.4 % (misses in units of 0.1 and 0.04)')
 
 
 def coverage(errors, std, multiple):
@@ -35,18 +41,16 @@ def coverage(errors, std, multiple):
     return float(np.mean(errors <= multiple * np.asarray(std, dtype=float)))
 
 
-def _scale_for(errors, tree_std, floor, target):
-    """Return the smallest scale (bisection in log space) reaching ``target`` within 1 std."""
-    low, high = -6.0, 6.0
-    if coverage(errors, np.hypot(10.0 ** low * tree_std, floor), 1) >= target:
-        return 10.0 ** low
-    for _ in range(50):
-        middle = 0.5 * (low + high)
-        if coverage(errors, np.hypot(10.0 ** middle * tree_std, floor), 1) >= target:
-            high = middle
-        else:
-            low = middle
-    return 10.0 ** high
+def _base_scale(errors, tree_std):
+    """Return the scale that alone puts 68.3 % of the errors within one tree spread."""
+    spread = np.maximum(tree_std, np.finfo(float).tiny)
+    return float(np.quantile(errors / spread, TARGET_COVERAGE[0]))
+
+
+def _miss(errors, std):
+    """Return the objective: the two shares' squared misses in units of their tolerance."""
+    return sum(((coverage(errors, std, k) - target) / tolerance) ** 2
+               for k, target, tolerance in zip((1, 2), TARGET_COVERAGE, COVERAGE_TOLERANCE))
 
 
 def fit_std_calibration(errors, tree_std):
@@ -69,13 +73,15 @@ def fit_std_calibration(errors, tree_std):
     if len(errors) == 0 or not errors.any():
         return UNCALIBRATED, {'method': 'none: no held-out errors to fit on'}
     quantile = float(np.quantile(errors, TARGET_COVERAGE[0]))
+    base = _base_scale(errors, tree_std)
+    # Trees that agree on most rows leave the floor alone to carry the std.
+    scales = base * _SCALE_FACTORS if 0 < base < 1e12 else (1.0,)
     best = None
     for floor in quantile * _FLOOR_FRACTIONS:
-        scale = _scale_for(errors, tree_std, floor, TARGET_COVERAGE[0])
-        std = np.hypot(scale * tree_std, floor)
-        miss = abs(coverage(errors, std, 2) - TARGET_COVERAGE[1])
-        if best is None or miss < best[0] - 1e-12:
-            best = (miss, scale, floor)
+        for scale in scales:
+            miss = _miss(errors, np.hypot(scale * tree_std, floor))
+            if best is None or miss < best[0] - 1e-12:
+                best = (miss, scale, floor)
     calibration = StdCalibration(scale=best[1], floor=best[2])
     std = calibration.apply(tree_std)
     return calibration, {'method': METHOD, 'rows': int(len(errors)),

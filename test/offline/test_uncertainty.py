@@ -28,6 +28,17 @@ def test_fit_recovers_a_known_scale_and_floor():
     assert coverage(errors, tree_std, 1) < 0.35
 
 
+def test_heavy_tails_trade_the_one_std_share_for_the_two_std_share():
+    rng = np.random.default_rng(2)
+    tree_std = rng.uniform(0.05, 0.1, 40_000)
+    errors = tree_std * rng.laplace(0.0, 1.0, 40_000)
+    calibration, record = fit_std_calibration(errors, tree_std)
+    # Pinning one std at 68.3 % would leave about 89 % within two; the fit gives both
+    # shares their tolerance.
+    assert 0.6 <= record['coverage_1std'] <= 0.8
+    assert 0.9 <= record['coverage_2std'] <= 0.98
+
+
 def test_heavy_tails_do_not_inflate_every_std():
     rng = np.random.default_rng(1)
     tree_std = np.full(20_000, 0.1)
