@@ -35,9 +35,6 @@ jet_vertical_sigma_m: 0.02       # m, vertical Gaussian width: a fifth of the 0.
 jet_centre_height_m: -0.01       # m, jet centre below the fin's mid-span: the holding rod's wake sits on its upper half
 head_mixing_length_m: 0.1        # m, skin distance over which a surface streamline from the nose mixes away the jet's total head
 
-# --- body pose (docs/simulator.md "The holding rod") ---
-pivot_body_x_m: 0.1              # m, body x of the vertical holding rod the follower turns about (a quarter length ahead of its centre)
-
 # --- body flow ---
 separation_onset_rad: 0.2617993877991494     # 15 deg cross-flow: lee side starts to separate
 separation_full_rad: 0.6981317007977318      # 40 deg cross-flow: lee side fully separated
@@ -67,3 +64,4 @@ geometry:
   semi_axes_m: [0.2, 0.0705, 0.066]          # m, ellipsoid half-length, half-width, half-height
   flank_stations_m: [0.15, 0.08, 0.0, -0.08] # m, body x of PL1..PL4 / PR1..PR4
   flank_height_m: 0.0                        # m, body z of the flank rows (mid-height)
+  pivot_x_m: 0.1                             # m, body x of the vertical holding rod the follower turns about (a quarter length ahead of its centre; docs/simulator.md "The holding rod")

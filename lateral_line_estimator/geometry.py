@@ -22,11 +22,18 @@ class BodyGeometry:
     ``semi_axes_m``: (a, b, c) half-length, half-width and half-height in m.
     ``flank_stations_m``: body x of the flank sensors front to back (PL1/PR1 first), m.
     ``flank_height_m``: body z of the flank sensors (0 = mid-height), m.
+    ``pivot_x_m``: body x of the point on the body axis that keeps its place when the
+    body turns, m: in the flume the vertical holding rod the follower hangs from, a
+    quarter of the body length ahead of the centre. The simulator turns the body about
+    it, and the hydrostatic compensation measures the sensors' heights from it: turned
+    about its centre instead, a 10 deg pitch would raise the whole body by 17 mm, 170 Pa
+    on every sensor that the compensation would miss.
     """
 
     semi_axes_m: tuple = (0.20, 0.0705, 0.066)
     flank_stations_m: tuple = (0.15, 0.08, 0.0, -0.08)
     flank_height_m: float = 0.0
+    pivot_x_m: float = 0.1
 
     def __post_init__(self):
         object.__setattr__(self, 'semi_axes_m', tuple(float(v) for v in self.semi_axes_m))
@@ -38,6 +45,9 @@ class BodyGeometry:
             raise ValueError(f'need {(len(SENSORS) - 1) // 2} flank stations, '
                              f'got {len(self.flank_stations_m)}')
         a, _, c = self.semi_axes_m
+        if not -a < self.pivot_x_m < a:
+            raise ValueError(f'pivot_x_m={self.pivot_x_m} m is not inside the body '
+                             f'(|x| < {a} m)')
         for station in self.flank_stations_m:
             if (station / a) ** 2 + (self.flank_height_m / c) ** 2 >= 1.0:
                 raise ValueError(f'flank station x={station} m, z={self.flank_height_m} m '
@@ -57,6 +67,11 @@ class BodyGeometry:
         left = np.column_stack([stations, half_width, np.full_like(stations, z)])
         right = left * np.array([1.0, -1.0, 1.0])
         return np.vstack([[a, 0.0, 0.0], left, right])
+
+    @property
+    def pivot_m(self):
+        """Return the pivot (3,) in body axes, m."""
+        return np.array([self.pivot_x_m, 0.0, 0.0])
 
     def sensor_normals(self):
         """Return the (9, 3) unit outward surface normals at the sensors, body axes."""

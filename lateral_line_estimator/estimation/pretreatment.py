@@ -253,15 +253,19 @@ class HydrostaticCompensator:
     body axis rolled by 10 deg moves about 12 mm, i.e. about 120 Pa, far above the flow
     signal. With ``up`` the unit vector opposite to gravity in body axes (the
     accelerometer's specific force direction), a sensor at body position ``r`` sits at
-    height ``r . up`` above the body centre. Adding ``rho g r . (up - up_tare)`` to the
-    tared pressure gives the pressure the sensor would read at the tare posture.
+    height ``(r - p) . up`` above the pivot ``p`` the body turns about (the geometry's
+    ``pivot_x_m``, whose depth a turn leaves alone). Adding ``rho g (r - p) . (up -
+    up_tare)`` to the tared pressure gives the pressure the sensor would read at the tare
+    posture.
     """
 
     def __init__(self, geometry=None, water_density_kgpm3=998.0):
         if geometry is None:
             from lateral_line_estimator.geometry import DEFAULT_GEOMETRY
             geometry = DEFAULT_GEOMETRY
-        self.sensor_positions_m = np.asarray(geometry.sensor_positions(), dtype=float)
+        #: Sensor positions (9, 3) from the pivot, body axes, m.
+        self.sensor_positions_m = np.asarray(geometry.sensor_positions() - geometry.pivot_m,
+                                             dtype=float)
         if self.sensor_positions_m.shape != (9, 3):
             raise ValueError('sensor positions must be (9, 3) in m, got '
                              f'{self.sensor_positions_m.shape}')

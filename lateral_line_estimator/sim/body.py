@@ -51,7 +51,7 @@ class BodyPose:
         heading = math.pi + state.alpha
         rotation = Rotation.from_euler('ZYX', [heading, state.beta, state.gamma]).as_matrix()
         # The holding rod's axis: a point on the body axis that stays put while it turns.
-        pivot_body = np.array([config.pivot_body_x_m, 0.0, 0.0])
+        pivot_body = config.geometry.pivot_m
         at_rest = Rotation.from_euler('Z', math.pi).as_matrix()
         centre = centre + at_rest @ pivot_body - rotation @ pivot_body
         return cls(centre, rotation, heading, config.geometry.semi_axes_m)

@@ -74,9 +74,6 @@ class SimConfig:
     jet_centre_height_m: float = -0.01       # jet centre below the fin's mid-span (rod above), m
     head_mixing_length_m: float = 0.1        # skin distance to forget the nose's total head, m
 
-    # --- body pose ------------------------------------------------------------------
-    pivot_body_x_m: float = 0.1              # body x of the holding rod it turns about, m
-
     # --- body flow ----------------------------------------------------------------
     separation_onset_rad: float = math.radians(15.0)  # cross-flow angle where lee side separates
     separation_full_rad: float = math.radians(40.0)   # fully separated lee side beyond this

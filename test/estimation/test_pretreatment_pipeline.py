@@ -1,5 +1,8 @@
 """The robot's pretreatment: tare, hydrostatic compensation, smoothing; stream == batch."""
 
+import dataclasses
+import math
+
 from lateral_line_estimator.estimation.pretreatment import (HydrostaticCompensator,
                                                             pretreat_recording,
                                                             PretreatmentSettings,
@@ -7,8 +10,12 @@ from lateral_line_estimator.estimation.pretreatment import (HydrostaticCompensat
                                                             STANDARD_GRAVITY_MPS2,
                                                             StreamPretreatment)
 from lateral_line_estimator.geometry import DEFAULT_GEOMETRY
+from lateral_line_estimator.layout import NOMINAL
+from lateral_line_estimator.sim.config import SimConfig
+from lateral_line_estimator.sim.flume import FlumeSimulator, Recording
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 ATMOSPHERE_PA = 101325.0
 
@@ -129,3 +136,31 @@ def test_stream_equals_batch_with_compensation():
     streamed, _ = stream(settings, pressure, accel)
     np.testing.assert_array_equal(streamed, pretreat_recording(pressure, accel, settings))
     assert np.isnan(streamed[200:203, 2]).all() and np.isfinite(streamed[220:]).all()
+
+
+@pytest.mark.parametrize('beta_deg, gamma_deg', [(10.0, 0.0), (-15.0, 20.0), (0.0, -30.0)])
+def test_compensation_follows_the_body_turning_about_its_pivot(beta_deg, gamma_deg):
+    # Still water throughout: tared level, then held pitched and rolled. Only height
+    # changes remain, which the compensation must remove whatever the sensor.
+    simulator = FlumeSimulator(SimConfig(), 50.0, seed=5)
+    level = simulator.advance(100, NOMINAL, flow_on=False)
+    turned = simulator.advance(300, NOMINAL.replace(beta=math.radians(beta_deg),
+                                                    gamma=math.radians(gamma_deg)),
+                               flow_on=False)
+    raw = Recording.concatenate([level, turned])
+    settings = PretreatmentSettings(tare_samples=100)
+    hpv = pretreat_recording(raw.pressure_pa, raw.accel_mps2, settings, slice(0, 100))
+    # Once the attitude filter has settled (4 s after the turn): white noise 1.2 Pa per
+    # sample, drift under 1 Pa and the accelerometer's bias leave about 1 Pa.
+    assert np.abs(hpv[-100:].mean(axis=0)).max() < 2.0
+    # Measured from the body centre, the rod's 0.1 m lever left a common offset (170 Pa
+    # at 10 deg of pitch).
+    geometry = DEFAULT_GEOMETRY
+    centred = HydrostaticCompensator(dataclasses.replace(geometry, pivot_x_m=0.0))
+    pivoted = HydrostaticCompensator(geometry)
+    up_tare = np.array([0.0, 0.0, 1.0])
+    up = Rotation.from_euler('ZYX', [0.0, math.radians(beta_deg),
+                                     math.radians(gamma_deg)]).inv().apply(up_tare)
+    offset = centred.correction(up, up_tare) - pivoted.correction(up, up_tare)
+    lever = 998.0 * STANDARD_GRAVITY_MPS2 * 0.1 * (up - up_tare)[0]
+    np.testing.assert_allclose(offset, np.full(9, lever), rtol=1e-9)

@@ -181,7 +181,7 @@ def test_twenty_seconds_simulate_fast():
 
 def test_the_body_turns_about_its_holding_rod():
     config = SimConfig()
-    rod = np.array([[config.pivot_body_x_m, 0.0, 0.0]])
+    rod = config.geometry.pivot_m[None]
     level = BodyPose.from_state(NOMINAL, config)
     turned = BodyPose.from_state(NOMINAL.replace(alpha=0.8, beta=0.3, gamma=-0.5), config)
     assert turned.to_flume(rod) == pytest.approx(level.to_flume(rod))
