@@ -31,6 +31,7 @@
     sync_timeout_s: 0.1               # wait for a frame's missing messages
     sync_hold_frames: 5               # frames a lost sensor reading is held before it counts as missing
     diagnostics_period_s: 1.0
+    input_topics: frame               # frame: the driver's lateral_line/frame | sensors: per-sensor topics (older bags)
 /**/bag_replay:
   ros__parameters:
     bag: ''                           # bag directory or file to replay (required)

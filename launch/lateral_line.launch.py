@@ -8,7 +8,9 @@ Usage:
 
 Arguments: ``namespace`` (''), ``params_file`` (the installed config/params.yaml),
 ``use_sim_time`` (false: true takes the time from /clock, e.g. ``ros2 bag play --clock``),
-``log_level`` (info) and ``driver`` (true: false starts the estimator only).
+``log_level`` (info), ``driver`` (true: false starts the estimator only) and
+``input_topics``, the estimator's input: ``frame`` (the driver's whole-frame topic) with
+the driver, ``sensors`` (the per-sensor topics every bag holds) without it.
 """
 
 import os
@@ -17,7 +19,7 @@ from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
 
@@ -29,6 +31,7 @@ def generate_launch_description():
     use_sim_time = LaunchConfiguration('use_sim_time')
     log_level = LaunchConfiguration('log_level')
     driver = LaunchConfiguration('driver')
+    input_topics = LaunchConfiguration('input_topics')
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value='',
                               description='ROS namespace of this follower robot'),
@@ -41,6 +44,12 @@ def generate_launch_description():
                               description='log level of both nodes: debug, info, warn, error'),
         DeclareLaunchArgument('driver', default_value='true',
                               description='start serial_driver; false for bag replay'),
+        # Bags hold the per-sensor topics; the driver also publishes the whole frame.
+        DeclareLaunchArgument('input_topics',
+                              default_value=PythonExpression(
+                                  ["'frame' if '", driver, "'.lower() == 'true' else 'sensors'"]),
+                              description="estimator input: 'frame' (default with the driver) "
+                                          "or 'sensors' (default without: bag replay)"),
         Node(package='lateral_line_estimator', executable='serial_driver',
              name='serial_driver', namespace=namespace,
              parameters=[params, {'use_sim_time': use_sim_time}],
@@ -48,6 +57,6 @@ def generate_launch_description():
              condition=IfCondition(driver)),
         Node(package='lateral_line_estimator', executable='estimator',
              name='estimator', namespace=namespace,
-             parameters=[params, {'use_sim_time': use_sim_time}],
+             parameters=[params, {'use_sim_time': use_sim_time, 'input_topics': input_topics}],
              ros_arguments=['--log-level', log_level], output='screen'),
     ])

@@ -4,7 +4,10 @@ Assemble synchronised sensor frames from per-sensor messages, by exact stamp (no
 The serial driver publishes the nine pressures and the IMU of one board frame as ten
 messages with the same stamp, over best-effort QoS. :class:`FrameSynchronizer` groups
 them back by stamp and hands the estimator one :class:`SensorFrame` at a time, in stamp
-order. Times are integers of nanoseconds for stamps (exact matching) and seconds of a
+order. The driver also publishes each frame whole, its withheld readings marked: that
+one goes in through :meth:`FrameSynchronizer.add_frame`, waits for nothing, and meets
+the same hold and withhold rules, so the same frames give the same SensorFrames by
+either way in. Times are integers of nanoseconds for stamps (exact matching) and seconds of a
 monotonic receive clock for the timeout.
 
 Policy (why: one lost datagram must not blank a sensor for a whole smoothing window, but
@@ -140,6 +143,44 @@ class FrameSynchronizer:
             frame.accel_mps2 = np.array(accel_mps2, dtype=float).reshape(3)
             frame.gyro_radps = np.array(gyro_radps, dtype=float).reshape(3)
         return self.poll(now_s)
+
+    def add_frame(self, stamp_ns, pressure_pa, accel_mps2, gyro_radps, now_s):
+        """
+        Add one whole frame stamped ``stamp_ns``, received at ``now_s``.
+
+        ``pressure_pa`` (9 values, Pa) is NaN where the driver withheld a sensor;
+        ``accel_mps2`` and ``gyro_radps`` (m/s^2, rad/s) are None when it withheld the
+        IMU. The frame itself says what is missing, so it is emitted at once (after any
+        older frame still pending) and its missing readings are held or withheld as a
+        frame assembled from per-sensor messages would be. Return the frames that
+        became ready, oldest first.
+        """
+        stamp_ns = int(stamp_ns)
+        if self._last_emitted_ns is not None and stamp_ns <= self._last_emitted_ns:
+            self.counts.late_messages += 1
+            return self.poll(now_s)
+        ready = self._emit_older(stamp_ns)
+        frame = _PendingFrame(float(now_s), np.array(pressure_pa, dtype=float).reshape(
+            len(self.sensors)))
+        if accel_mps2 is not None:
+            frame.accel_mps2 = np.array(accel_mps2, dtype=float).reshape(3)
+            frame.gyro_radps = np.array(gyro_radps, dtype=float).reshape(3)
+        # A whole frame holds every reading of its stamp: per-sensor messages of the same
+        # stamp (the node takes one input or the other) add nothing to it.
+        self._pending.pop(stamp_ns, None)
+        emitted = self._emit(stamp_ns, frame)
+        if emitted is not None:
+            ready.append(emitted)
+        return ready
+
+    def _emit_older(self, stamp_ns):
+        """Emit the pending frames older than ``stamp_ns`` (superseded); return them."""
+        ready = []
+        for older_ns in sorted(pending for pending in self._pending if pending < stamp_ns):
+            frame = self._emit(older_ns, self._pending.pop(older_ns))
+            if frame is not None:
+                ready.append(frame)
+        return ready
 
     def poll(self, now_s):
         """Return the frames that are ready at receive time ``now_s`` (timeouts), oldest first."""

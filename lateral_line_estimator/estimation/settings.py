@@ -18,6 +18,9 @@ from lateral_line_estimator.yaml_files import load_yaml
 
 #: Aggregations of the per-sample predictions over the last K samples.
 AGGREGATIONS = ('none', 'median', 'mean')
+#: What the node subscribes to: the driver's whole-frame message (one per frame), or the
+#: nine per-sensor pressure topics and the IMU's (bags recorded before the frame topic).
+INPUTS = ('frame', 'sensors')
 
 
 class ParameterInfo(NamedTuple):
@@ -69,6 +72,10 @@ ESTIMATOR_PARAMETERS = (
                                       'as missing', (0, 1000)),
     ParameterInfo('diagnostics_period_s', 'float (s): diagnostics publish period',
                   (0.01, 3600.0), runtime=True),
+    ParameterInfo('input_topics', f"{list(INPUTS)}: the driver's whole-frame "
+                                  'lateral_line/frame, or the per-sensor pressure/<sensor> and '
+                                  'imu/data_raw topics (bags recorded without the frame '
+                                  'topic)'),
 )
 
 _BOUNDS = {item.name: item.bounds for item in ESTIMATOR_PARAMETERS if item.bounds}
@@ -122,6 +129,7 @@ class EstimatorSettings:
     sync_timeout_s: float = 0.1
     sync_hold_frames: int = 5
     diagnostics_period_s: float = 1.0
+    input_topics: str = 'frame'
 
     def __post_init__(self):
         # A ROS string-array parameter declared without a value reads as None.
@@ -131,6 +139,9 @@ class EstimatorSettings:
         if self.aggregation not in AGGREGATIONS:
             raise ValueError(f'aggregation must be one of {list(AGGREGATIONS)}, got '
                              f'{self.aggregation!r}')
+        if self.input_topics not in INPUTS:
+            raise ValueError(f'input_topics must be one of {list(INPUTS)}, got '
+                             f'{self.input_topics!r}')
 
     @classmethod
     def from_parameters(cls, parameters):

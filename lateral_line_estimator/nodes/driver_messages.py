@@ -3,10 +3,13 @@ Convert the driver's :class:`~lateral_line_estimator.driver.readings.Readings` t
 
 Only valid readings become messages: a withheld pressure publishes nothing for that
 frame, ``pressure/array`` goes out only when all nine are valid, and ``imu/data_raw``
-only when the IMU is; so no NaN or inf ever reaches a topic.
+only when the IMU is; so no NaN or inf ever reaches a topic. The whole-frame
+``lateral_line/frame`` carries every frame, its withheld readings marked invalid (and
+written as 0): see ``nodes.frame_message``.
 """
 
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
+from lateral_line_estimator.nodes.frame_message import FRAME_ID_LEAF, FrameMessage
 from sensor_msgs.msg import FluidPressure, Imu
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -21,7 +24,7 @@ class DriverMessages:
     The messages are built once and refilled for every frame (building a message costs
     several times more than filling one, at 200 Hz that matters), so publish or copy
     them before the next call. Pressure frame ids are ``frame_id_prefix`` + the topic
-    leaf (``lateral_line/p0`` ...).
+    leaf (``lateral_line/p0`` ...), the whole frame's ``frame_id_prefix`` + ``array``.
     """
 
     def __init__(self, frame_id_prefix='lateral_line/', imu_frame_id='lateral_line/imu'):
@@ -37,6 +40,13 @@ class DriverMessages:
         self._imu.header.frame_id = imu_frame_id
         # The board sends no orientation; -1 marks it unknown (sensor_msgs/Imu convention).
         self._imu.orientation_covariance[0] = -1.0
+        self._frame = FrameMessage(frame_id_prefix + FRAME_ID_LEAF)
+
+    def frame(self, readings, stamp):
+        """Return the whole-frame PointCloud2 (``nodes.frame_message``): every frame has one."""
+        return self._frame.fill(stamp, readings.pressure_pa.tolist(),
+                                readings.pressure_valid.tolist(), readings.accel_mps2.tolist(),
+                                readings.gyro_radps.tolist(), readings.imu_valid)
 
     def pressures(self, readings, stamp):
         """Return [(sensor index, FluidPressure in Pa)] of the frame's valid sensors."""

@@ -86,15 +86,21 @@ def _published(estimate_set):
     return published
 
 
-def relative_states_message(estimate_set):
-    """Return the ``relative_states`` Float64MultiArray of an EstimateSet."""
+def relative_states_message(estimate_set, message=None):
+    """
+    Return the ``relative_states`` Float64MultiArray of an EstimateSet.
+
+    ``message`` (one this function returned before) is refilled instead of a new one
+    being built, as the node does for every frame: publish it before the next call.
+    """
     published = _published(estimate_set)
     values = [published.get(state, (math.nan, math.nan)) for state in STATES]
-    message = Float64MultiArray()
-    message.layout.dim = [
-        MultiArrayDimension(label=QUANTITY_LABEL, size=2, stride=2 * len(STATES)),
-        MultiArrayDimension(label=STATES_LABEL, size=len(STATES), stride=len(STATES)),
-    ]
+    if message is None:
+        message = Float64MultiArray()
+        message.layout.dim = [
+            MultiArrayDimension(label=QUANTITY_LABEL, size=2, stride=2 * len(STATES)),
+            MultiArrayDimension(label=STATES_LABEL, size=len(STATES), stride=len(STATES)),
+        ]
     message.data = [value for value, _ in values] + [std for _, std in values]
     return message
 
@@ -109,10 +115,14 @@ def decode_relative_states(message):
     return (dict(zip(STATES, data[:len(STATES)])), dict(zip(STATES, data[len(STATES):])))
 
 
-def relative_pose_message(estimate_set, frame_id):
-    """Return the ``relative_pose`` PoseWithCovarianceStamped of an EstimateSet."""
+def relative_pose_message(estimate_set, frame_id, message=None):
+    """
+    Return the ``relative_pose`` PoseWithCovarianceStamped of an EstimateSet.
+
+    ``message`` as in :func:`relative_states_message`: refilled when given.
+    """
     published = _published(estimate_set)
-    message = PoseWithCovarianceStamped()
+    message = PoseWithCovarianceStamped() if message is None else message
     stamp_to_time(estimate_set.stamp_ns, message.header.stamp)
     message.header.frame_id = frame_id
     message.pose.pose.position.z = float(published.get('d', (0.0, 0.0))[0])
@@ -130,8 +140,13 @@ def relative_pose_message(estimate_set, frame_id):
     return message
 
 
-def relative_estimates_message(estimate_set, frame_id):
-    """Return the ``relative_estimates`` PointCloud2 record of an EstimateSet."""
+def relative_estimates_message(estimate_set, frame_id, message=None):
+    """
+    Return the ``relative_estimates`` PointCloud2 record of an EstimateSet.
+
+    ``message`` as in :func:`relative_states_message`: refilled when given (its fields
+    list is built once).
+    """
     published = _published(estimate_set)
     record = []
     for state in STATES:
@@ -143,8 +158,9 @@ def relative_estimates_message(estimate_set, frame_id):
             value, std = 0.0, INVALID_STD
             flags = NOT_ESTIMATED if estimate is None else estimate.flags.value or NOT_ESTIMATED
         record += (float(value), float(std), flags)
-    message = PointCloud2(height=1, width=1, fields=ESTIMATE_FIELDS, is_bigendian=False,
-                          point_step=_RECORD.size, row_step=_RECORD.size, is_dense=True)
+    if message is None:
+        message = PointCloud2(height=1, width=1, fields=ESTIMATE_FIELDS, is_bigendian=False,
+                              point_step=_RECORD.size, row_step=_RECORD.size, is_dense=True)
     stamp_to_time(estimate_set.stamp_ns, message.header.stamp)
     message.header.frame_id = frame_id
     message.data = _RECORD.pack(*record)

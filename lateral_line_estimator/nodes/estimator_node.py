@@ -1,16 +1,27 @@
 """
-The ``estimator`` node: pressure and IMU topics in, relative-state estimates out.
+The ``estimator`` node: the driver's frames in, relative-state estimates out.
 
-Thin wiring around the ROS-free core: :class:`FrameSynchronizer` assembles the driver's
-messages into frames by exact stamp, :class:`OnlineEstimator` turns each frame into
+Input (parameter ``input_topics``): ``frame`` (default) subscribes to the driver's
+whole-frame ``lateral_line/frame`` (``nodes.frame_message``), one message per frame;
+``sensors`` to the nine ``pressure/<sensor>`` topics and ``imu/data_raw``, which is what
+bags recorded before the frame topic hold. Thin wiring around the ROS-free core:
+:class:`FrameSynchronizer` assembles the driver's per-sensor messages into frames by
+exact stamp, or takes a whole frame as it is, through the same hold and withhold rules
+(the same frames give the same estimates either way); :class:`OnlineEstimator` turns
+each frame into
 estimates, and ``estimate_messages`` builds ``relative_estimates`` (stamped, typed:
 values, standard deviations and flags per state), ``relative_pose`` and the deprecated
-``relative_states``. Diagnostics go to the absolute ``/diagnostics``.
+``relative_states``, each into a message built once and refilled, and each published
+only while it has a subscriber. Diagnostics go to the absolute ``/diagnostics``.
 docs/estimator.md documents topics, parameters, flags and the tare procedure: the tare
 must be taken in still water, at start and after every ``tare`` service call; until it
 is done every estimate is invalid (NaN in ``relative_states``, variance 1e6 in the pose).
 When frames stop for longer than ``max_gap_s`` (a pulled cable), it publishes an estimate
 with every state invalid (flag ``NO_FRAMES``) every ``max_gap_s`` until they resume.
+
+Why one frame message: at 50 Hz the per-sensor input cost about ten executor cycles per
+frame (each a wait set rebuilt in Python, a take, a deserialisation, a callback), far
+more than the estimator's update; benchmarks/README.md has the profile.
 """
 
 from collections import deque
@@ -30,6 +41,7 @@ from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTI
 from lateral_line_estimator.nodes.estimate_messages import (relative_estimates_message,
                                                             relative_pose_message,
                                                             relative_states_message)
+from lateral_line_estimator.nodes.frame_message import decode_frame, FRAME_TOPIC, FrameError
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node
 from lateral_line_estimator.paths import default_models_dir
@@ -43,6 +55,11 @@ from std_srvs.srv import Trigger
 
 #: Update latencies kept for the diagnostics' median and maximum.
 LATENCY_HISTORY = 500
+#: With whole frames nothing waits to be assembled: the timer only watches for a lost
+#: stream, this many times per ``max_gap_s``.
+WATCHDOG_CHECKS_PER_GAP = 5
+#: Seconds between two warnings about malformed frame messages.
+BAD_FRAME_LOG_PERIOD_S = 5.0
 #: Sensor-data QoS (best effort, volatile) with a 1 s queue at 50 Hz instead of 5
 #: messages: an executor stalled for 0.1 s (a loaded Pi) would otherwise lose frames.
 SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -71,6 +88,8 @@ class EstimatorNode(Node):
         self._latencies_s = deque(maxlen=LATENCY_HISTORY)
         self._latest = None
         self._last_flagged = {}
+        self.input_topics = settings.input_topics
+        self.bad_frame_messages = 0
         # Monotonic times (s) of the last frame and of the last "no frames" estimate.
         self._last_frame_s = None
         self._last_lost_s = None
@@ -81,13 +100,21 @@ class EstimatorNode(Node):
         self._states_publisher = self.create_publisher(Float64MultiArray, 'relative_states', 10)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                             10)
-        for sensor, topic in zip(SENSORS, SENSOR_TOPICS):
-            self.create_subscription(
-                FluidPressure, f'pressure/{topic}',
-                lambda message, sensor=sensor: self._on_pressure(sensor, message), SENSOR_QOS)
-        self.create_subscription(Imu, 'imu/data_raw', self._on_imu, SENSOR_QOS)
+        # Refilled for every estimate (building them costs more than filling them).
+        self._messages = {'estimates': None, 'pose': None, 'states': None}
+        if self.input_topics == 'frame':
+            self.create_subscription(PointCloud2, FRAME_TOPIC, self._on_frame, SENSOR_QOS)
+            sync_period_s = settings.max_gap_s / WATCHDOG_CHECKS_PER_GAP
+        else:
+            for sensor, topic in zip(SENSORS, SENSOR_TOPICS):
+                self.create_subscription(
+                    FluidPressure, f'pressure/{topic}',
+                    lambda message, sensor=sensor: self._on_pressure(sensor, message),
+                    SENSOR_QOS)
+            self.create_subscription(Imu, 'imu/data_raw', self._on_imu, SENSOR_QOS)
+            sync_period_s = self.sync.timeout_s / 2
         self.create_service(Trigger, 'tare', self._on_tare)
-        self.create_timer(self.sync.timeout_s / 2, self._on_sync_timer, clock=self._steady_clock)
+        self.create_timer(sync_period_s, self._on_sync_timer, clock=self._steady_clock)
         self.publish_rate_hz = settings.publish_rate_hz
         if self.publish_rate_hz > 0:
             self.create_timer(1.0 / self.publish_rate_hz, self._on_publish_timer)
@@ -123,6 +150,16 @@ class EstimatorNode(Node):
     def _on_pressure(self, sensor, message):
         self._handle(self.sync.add_pressure(sensor, stamp_ns(message.header),
                                             message.fluid_pressure, time.monotonic()))
+
+    def _on_frame(self, message):
+        try:
+            frame = decode_frame(message)
+        except FrameError as error:
+            self.bad_frame_messages += 1
+            self.get_logger().warning(f'{FRAME_TOPIC}: {error} (ignored)',
+                                      throttle_duration_sec=BAD_FRAME_LOG_PERIOD_S)
+            return
+        self._handle(self.sync.add_frame(*frame, time.monotonic()))
 
     def _on_imu(self, message):
         accel = (message.linear_acceleration.x, message.linear_acceleration.y,
@@ -165,9 +202,19 @@ class EstimatorNode(Node):
             self._latest = None
 
     def _publish(self, estimate_set):
-        self._estimates_publisher.publish(relative_estimates_message(estimate_set, self.frame_id))
-        self._pose_publisher.publish(relative_pose_message(estimate_set, self.frame_id))
-        self._states_publisher.publish(relative_states_message(estimate_set))
+        # A message no subscriber has matched reaches nobody: skip building and writing it.
+        messages = self._messages
+        if self._estimates_publisher.get_subscription_count():
+            messages['estimates'] = relative_estimates_message(estimate_set, self.frame_id,
+                                                               messages['estimates'])
+            self._estimates_publisher.publish(messages['estimates'])
+        if self._pose_publisher.get_subscription_count():
+            messages['pose'] = relative_pose_message(estimate_set, self.frame_id,
+                                                     messages['pose'])
+            self._pose_publisher.publish(messages['pose'])
+        if self._states_publisher.get_subscription_count():
+            messages['states'] = relative_states_message(estimate_set, messages['states'])
+            self._states_publisher.publish(messages['states'])
 
     def _on_tare(self, request, response):
         self.estimator.request_tare()
@@ -196,6 +243,8 @@ class EstimatorNode(Node):
             'frames_partial': counts.partial,
             'frames_dropped': counts.dropped,
             'late_messages': counts.late_messages,
+            'input_topics': self.input_topics,
+            'bad_frame_messages': self.bad_frame_messages,
             'stream_gaps': self.estimator.gaps,
             'samples_filled': self.estimator.filled_samples,
             'imu_withheld': self.estimator.imu_withheld,

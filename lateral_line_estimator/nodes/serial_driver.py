@@ -5,10 +5,17 @@ A thin wrapper around :class:`~lateral_line_estimator.driver.serial_link.SerialL
 declares the parameters, creates the publishers and publishes from the link's reader
 thread (never blocking the executor), and a timer publishes diagnostics. Topics
 (relative, so a namespace per robot works; system-default QoS, reliable, per REP-2003):
-``pressure/p0`` .. ``pressure/pr4`` (FluidPressure, Pa; only the frame's valid
+``lateral_line/frame`` (PointCloud2: the whole frame as one stamped record, every
+frame, withheld readings marked invalid; ``nodes.frame_message``; the estimator's
+input), ``pressure/p0`` .. ``pressure/pr4`` (FluidPressure, Pa; only the frame's valid
 sensors), ``pressure/array`` (Float64MultiArray; only frames with all nine valid),
 ``imu/data_raw`` (Imu); and the absolute ``/diagnostics`` (DiagnosticArray, statuses
 named by the node's full name). docs/driver.md describes it all.
+
+The whole frame goes out first (the estimator's latency), then the per-sensor topics;
+each topic only while it has a subscriber: a message nobody has matched reaches nobody, and
+skipping it saves its conversion and write (``get_subscription_count`` costs about a
+tenth of a publication).
 """
 
 import sys
@@ -23,13 +30,14 @@ from lateral_line_estimator.driver.serial_link import (BAUD_RATE_BOUNDS, CLOCK_D
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTICS_TOPIC
 from lateral_line_estimator.nodes.driver_messages import DriverMessages
+from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node
 import rclpy
 from rclpy.node import Node
 from rclpy.qos import qos_profile_system_default
 import rclpy.time
-from sensor_msgs.msg import FluidPressure, Imu
+from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_msgs.msg import Float64MultiArray
 
 #: Every parameter; units are in the names. Bounds are LinkSettings' (the link checks
@@ -80,6 +88,8 @@ class SerialDriverNode(Node):
         self._messages = DriverMessages(value['frame_id_prefix'], value['imu_frame_id'])
         # REP-2003: a sensor driver publishes with the system default (reliable) profile;
         # each subscriber picks its own (the estimator: sensor data, best effort).
+        self._frame_publisher = self.create_publisher(PointCloud2, FRAME_TOPIC,
+                                                      qos_profile_system_default)
         self._pressure_publishers = [
             self.create_publisher(FluidPressure, f'pressure/{leaf}', qos_profile_system_default)
             for leaf in SENSOR_TOPICS]
@@ -116,14 +126,15 @@ class SerialDriverNode(Node):
         if not self.context.ok():
             return
         stamp = rclpy.time.Time(nanoseconds=stamp_ns).to_msg()
+        if self._frame_publisher.get_subscription_count():
+            self._frame_publisher.publish(self._messages.frame(readings, stamp))
         for index, message in self._messages.pressures(readings, stamp):
-            self._pressure_publishers[index].publish(message)
-        array = self._messages.pressure_array(readings)
-        if array is not None:
-            self._array_publisher.publish(array)
-        imu = self._messages.imu(readings, stamp)
-        if imu is not None:
-            self._imu_publisher.publish(imu)
+            _publish_if_subscribed(self._pressure_publishers[index], message)
+        if self._array_publisher.get_subscription_count():
+            array = self._messages.pressure_array(readings)
+            if array is not None:
+                self._array_publisher.publish(array)
+        _publish_if_subscribed(self._imu_publisher, self._messages.imu(readings, stamp))
 
     def _publish_diagnostics(self):
         status = self.link.status()
@@ -137,6 +148,12 @@ class SerialDriverNode(Node):
         """Stop the reader thread before the publishers go away."""
         self.link.stop()
         super().destroy_node()
+
+
+def _publish_if_subscribed(publisher, message):
+    """Publish ``message`` (None: nothing) if ``publisher`` has a matched subscriber."""
+    if message is not None and publisher.get_subscription_count():
+        publisher.publish(message)
 
 
 WITHHELD_REASONS = ('board_flagged', 'out_of_range', 'stuck')

@@ -162,8 +162,10 @@ def test_replay_into_the_estimator_node_equals_evaluate(graph, bag_bundle, sweep
     settings = read_params_file(default_params_file())  # as the launch file passes it
     overrides = [Parameter(name, value=value)
                  for name, value in dataclasses.asdict(settings).items()
-                 if name not in ('models_dir', 'states')]
+                 if name not in ('models_dir', 'states', 'input_topics')]
     overrides.append(Parameter('models_dir', value=str(bag_bundle)))
+    # The bag has the per-sensor topics only (recorded before the whole-frame one).
+    overrides.append(Parameter('input_topics', value='sensors'))
     estimator = graph.add(EstimatorNode(namespace=graph.namespace, context=graph.context,
                                         parameter_overrides=overrides))
     listener = Listener(graph, [(Float64MultiArray, 'relative_states', RELIABLE),

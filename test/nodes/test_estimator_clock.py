@@ -45,7 +45,9 @@ class HandBoard:
 
 
 def test_no_frames_estimates_and_diagnostics_are_stamped_in_sim_time(graph, small_bundle):
-    node = start_estimator(graph, small_bundle, use_sim_time=True, max_gap_s=0.2)
+    # A replayed bag holds the per-sensor topics.
+    node = start_estimator(graph, small_bundle, use_sim_time=True, max_gap_s=0.2,
+                           input_topics='sensors')
     collector = EstimateCollector(side_node(graph, 'collector'))
     board = HandBoard(side_node(graph, 'board'))
     assert wait_for(board.matched)

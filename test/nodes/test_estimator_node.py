@@ -15,13 +15,14 @@ from lateral_line_estimator.nodes.estimate_messages import (decode_relative_esti
                                                             decode_relative_states, INVALID_STD,
                                                             NOT_ESTIMATED, UNOBSERVED_VARIANCE)
 from lateral_line_estimator.nodes.estimator_node import EstimatorNode
+from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC, FrameMessage
 from lateral_line_estimator.paths import default_models_dir
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 import rclpy.time
-from sensor_msgs.msg import FluidPressure, Imu
+from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_srvs.srv import Trigger
 from support.estimator_data import simulate, TARE_SAMPLES
 from support.ros_graph import EstimateCollector, side_node, start_estimator, wait_for
@@ -31,19 +32,31 @@ YAW = 0.35
 
 
 class StreamPublisher:
-    """Publishes a simulated recording as the driver would: nine pressures + IMU per frame."""
+    """
+    Publishes a simulated recording as the driver would, on one of the estimator's inputs.
 
-    def __init__(self, node, recording, rate_hz):
+    ``input_topics`` 'frame': one ``lateral_line/frame`` per frame; 'sensors': nine
+    pressures + IMU per frame.
+    """
+
+    def __init__(self, node, recording, rate_hz, input_topics='frame'):
         self.node, self.recording, self.period_s = node, recording, 1.0 / rate_hz
-        self.pressure = [node.create_publisher(FluidPressure, f'pressure/{leaf}',
-                                               qos_profile_sensor_data)
-                         for leaf in SENSOR_TOPICS]
-        self.imu = node.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
+        self.whole_frames = input_topics == 'frame'
+        if self.whole_frames:
+            self.frame = node.create_publisher(PointCloud2, FRAME_TOPIC, qos_profile_sensor_data)
+            self._frame_message = FrameMessage('lateral_line/array')
+            self.publishers = [self.frame]
+        else:
+            self.pressure = [node.create_publisher(FluidPressure, f'pressure/{leaf}',
+                                                   qos_profile_sensor_data)
+                             for leaf in SENSOR_TOPICS]
+            self.imu = node.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
+            self.publishers = [*self.pressure, self.imu]
         self.sent_stamps = []
         self._thread = threading.Thread(target=self._run, daemon=True)
 
     def matched(self):
-        return all(p.get_subscription_count() > 0 for p in (*self.pressure, self.imu))
+        return all(p.get_subscription_count() > 0 for p in self.publishers)
 
     def start(self):
         # Matching is seen from the publisher's side first; give discovery a moment.
@@ -61,6 +74,14 @@ class StreamPublisher:
         period_ns = round(self.period_s * 1e9)
         for i in range(len(self.recording)):
             stamp = rclpy.time.Time(nanoseconds=first_ns + i * period_ns).to_msg()
+            if self.whole_frames:
+                self.frame.publish(self._frame_message.fill(
+                    stamp, self.recording.pressure_pa[i].tolist(), [True] * len(SENSOR_TOPICS),
+                    self.recording.accel_mps2[i].tolist(), self.recording.gyro_radps[i].tolist(),
+                    True))
+                self.sent_stamps.append((stamp.sec, stamp.nanosec))
+                time.sleep(max(0.0, start + (i + 1) * self.period_s - time.monotonic()))
+                continue
             for k, publisher in enumerate(self.pressure):
                 message = FluidPressure(fluid_pressure=float(self.recording.pressure_pa[i, k]))
                 message.header.stamp = stamp
@@ -76,11 +97,16 @@ class StreamPublisher:
             time.sleep(max(0.0, start + (i + 1) * self.period_s - time.monotonic()))
 
 
-def test_estimates_every_frame_near_the_truth_and_retares_on_request(graph, small_bundle):
-    start_estimator(graph, small_bundle, aggregation_samples=25)
+@pytest.mark.parametrize('input_topics', ['frame', 'sensors'])
+def test_estimates_every_frame_near_the_truth_and_retares_on_request(graph, small_bundle,
+                                                                     input_topics):
+    node = start_estimator(graph, small_bundle, aggregation_samples=25,
+                           input_topics=input_topics)
+    assert node.input_topics == input_topics
     collector = EstimateCollector(side_node(graph, 'collector'))
     publisher = StreamPublisher(side_node(graph, 'board'),
-                                simulate(NOMINAL.replace(alpha=YAW), 200, seed=31), 50.0)
+                                simulate(NOMINAL.replace(alpha=YAW), 200, seed=31), 50.0,
+                                input_topics)
     assert wait_for(lambda: publisher.matched())
     publisher.start()
     publisher.join()
@@ -124,7 +150,8 @@ def test_estimates_every_frame_near_the_truth_and_retares_on_request(graph, smal
     assert 'still' in future.result().message
     before = len(collector.states)
     second = StreamPublisher(side_node(graph, 'board2'),
-                             simulate(NOMINAL.replace(alpha=YAW), 30, seed=32), 100.0)
+                             simulate(NOMINAL.replace(alpha=YAW), 30, seed=32), 100.0,
+                             input_topics)
     assert wait_for(lambda: second.matched())
     second.start()
     second.join()

@@ -35,6 +35,7 @@ REFUSED_AT_START = [
     ('estimator', 'diagnostics_period_s:=-1.0', 'parameter diagnostics_period_s must be from'),
     ('estimator', 'max_gap_s:=-1.0', 'parameter max_gap_s must be from 0.01 to 60.0'),
     ('estimator', 'aggregation:=mode', 'aggregation must be one of'),
+    ('estimator', 'input_topics:=serial', "input_topics must be one of ['frame', 'sensors']"),
     ('serial_driver', 'baud_rate:=fast', 'parameter baud_rate must be an integer'),
     ('serial_driver', 'baud_rate:=4000000000', 'parameter baud_rate must be from 50 to'),
     ('serial_driver', 'diagnostics_period_s:=0.0', 'parameter diagnostics_period_s must be'),
@@ -95,7 +96,8 @@ def publish_frames(node, count, start_ns):
 
 
 def test_a_live_node_refuses_what_cannot_change_and_applies_what_can(graph, small_bundle):
-    node = start_estimator(graph, small_bundle, diagnostics_period_s=1.0)
+    node = start_estimator(graph, small_bundle, diagnostics_period_s=1.0,
+                           input_topics='sensors')
     collector = EstimateCollector(side_node(graph, 'collector'))
     operator = side_node(graph, 'operator')
     client = operator.create_client(SetParameters, f'{graph.namespace}/estimator/set_parameters')

@@ -4,8 +4,9 @@ launch/lateral_line.launch.py agrees with the executables, their parameters and 
 The launch package is not installed here, so the file is read with ``ast``: its Node
 actions must name installed console scripts, run in the launch argument ``namespace``
 and take the ``params_file`` argument, whose default is config/params.yaml, with
-``use_sim_time`` and ``log_level`` passed to both and ``driver`` as the driver's
-condition; the estimator started with what those arguments put on its command line
+``use_sim_time`` and ``log_level`` passed to both, ``driver`` as the driver's
+condition and ``input_topics`` to the estimator (``sensors`` without the driver); the
+estimator started with what those arguments put on its command line
 (``driver:=false use_sim_time:=true log_level:=debug``) runs on sim time. The declared
 parameters come from the running nodes themselves: both are started as processes with
 config/params.yaml, and their ``list_parameters`` and ``get_parameters`` services are
@@ -79,18 +80,23 @@ def test_launch_file_starts_installed_executables_in_the_namespace_with_the_yaml
         # The node names in the launch file are the ones params.yaml configures.
         assert node['name'] == node['executable'] and node['name'] in yaml_parameters()
         assert node['namespace'] == 'namespace'
-        assert node['parameters'] == "[params, {'use_sim_time': use_sim_time}]"
         assert node['ros_arguments'] == "['--log-level', log_level]"
+    assert [node['parameters'] for node in nodes] == [
+        "[params, {'use_sim_time': use_sim_time}]",
+        "[params, {'use_sim_time': use_sim_time, 'input_topics': input_topics}]"]
     # driver:=false leaves the serial driver out (bag replay into the estimator).
     assert [node['condition'] for node in nodes] == ['IfCondition(driver)', None]
     arguments = launch_arguments()
     assert set(arguments) == {'namespace', 'params_file', 'use_sim_time', 'log_level',
-                              'driver'}
+                              'driver', 'input_topics'}
+    # The estimator's input follows the driver: without it, the bag's per-sensor topics.
+    assert arguments['input_topics'] == (
+        "PythonExpression([\"'frame' if '\", driver, \"'.lower() == 'true' else 'sensors'\"])")
     assert "'config', 'params.yaml'" in arguments['params_file']
     assert (arguments['use_sim_time'], arguments['log_level'], arguments['driver']) == (
         'false', 'info', 'true')
     source = LAUNCH_FILE.read_text()
-    for name in ('namespace', 'use_sim_time', 'log_level', 'driver'):
+    for name in ('namespace', 'use_sim_time', 'log_level', 'driver', 'input_topics'):
         assert f"{name} = LaunchConfiguration('{name}')" in source
     assert "params = LaunchConfiguration('params_file')" in source
 
@@ -100,7 +106,8 @@ def test_the_estimator_runs_as_launched_for_bag_replay(tmp_path, small_bundle):
     namespace = f'/t{uuid.uuid4().hex[:12]}'
     # What launch_ros puts on the command line for those arguments.
     command = node_command('estimator', namespace, default_params_file(),
-                           {'models_dir': str(small_bundle), 'use_sim_time': True})
+                           {'models_dir': str(small_bundle), 'use_sim_time': True,
+                            'input_topics': 'sensors'})
     command += ['--log-level', 'debug']
     estimator = ChildProcess('estimator', command, ros_environment(os.environ['ROS_DOMAIN_ID']),
                              tmp_path / 'estimator.log')
@@ -111,8 +118,9 @@ def test_the_estimator_runs_as_launched_for_bag_replay(tmp_path, small_bundle):
         node = rclpy.create_node('parameter_probe', namespace=namespace, context=context)
         executor.add_node(node)
         getter = node.create_client(GetParameters, f'{namespace}/estimator/get_parameters')
-        values = _call(executor, getter, GetParameters.Request(names=['use_sim_time'])).values
-        assert parameter_value_to_python(values[0]) is True
+        values = _call(executor, getter, GetParameters.Request(
+            names=['use_sim_time', 'input_topics'])).values
+        assert [parameter_value_to_python(value) for value in values] == [True, 'sensors']
         assert estimator.running(), estimator.log_text()[-2000:]
     finally:
         executor.shutdown()
