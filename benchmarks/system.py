@@ -5,11 +5,14 @@ The whole stack's speed and memory: board bytes out -> estimate in, per frame.
     .venv/bin/python benchmarks/system.py --rates 100 --seconds 20
     .venv/bin/python benchmarks/system.py --rates --minutes 60  # soak only: RSS growth
     .venv/bin/python benchmarks/system.py --json results.json
+    .venv/bin/python benchmarks/system.py --rates 50 100 200 --seconds 20 --pi-class
 
 For each rate a fresh follower runs as processes, started the demo's way
 (``lateral_line_estimator.offline.stack``): virtual_stm32 on a pseudo-terminal ->
 serial_driver -> estimator with config/params.yaml and the model bundle, and this
-process subscribes to the estimator's ``relative_pose``.
+process subscribes to the estimator's ``relative_pose`` (the latency) and
+``relative_estimates`` (what a formation controller reads), so the estimator publishes
+what it would on the robot.
 
 Latency is measured from the moment a frame's bytes have been written to the
 pseudo-terminal to the moment its estimate reaches this process's subscription. The
@@ -23,12 +26,24 @@ user + system time (psutil) over the window, as a share of one core; RSS is samp
 every second, and the soak (``--minutes N`` at ``--soak-rate-hz``) fits a line to the
 RSS after its first minute to give the growth per hour.
 
-Goals on this machine: no dropped frames at 100 Hz, p99 latency under 10 ms at 100 Hz,
-RSS growth under 5 MB per hour. Before the runs it measures the host's own timer
+Goals (issue 16): at 50 Hz the estimator at most 5 % and the driver at most 3 % of one
+core; at 200 Hz no frame dropped and the estimator at most 20 %; at 100 Hz no frame
+dropped and a p99 latency of at most 5 ms, judged only when the host's own timer jitter
+p99 is at most 1 ms; RSS growth under 5 MB per hour. Before the runs it measures that
 jitter: how late a bare Python loop wakes from sleeps to 100 Hz deadlines, the floor
 under any latency figure of processes on this machine. The bundle is trained at 50 Hz:
 at other rates the estimates are wrong but cost the same work per frame, which is what
 is measured here.
+
+``--pi-class`` adds a run at ``--pi-rate-hz`` (50) with each node pinned to a core of
+its own (``sched_setaffinity``, what ``taskset`` does) and held by a CFS quota of the
+Linux cpu cgroup to ``1 / --pi-slowdown`` of that core (default 3.5: a Raspberry Pi 4
+core does the same Python work 3-4 times slower). A node that keeps up there (no frame
+dropped) would fit on one Pi 4 core; its CPU share there is its share here times the
+slowdown. The quota is a throughput model: the node runs at full speed for its slice
+of each 10 ms period and then waits, so the run's latencies overstate a slow core's by
+up to a period. It needs root and a writable cpu cgroup (v1 ``cpu.cfs_quota_us`` or v2
+``cpu.max``); without them it says so and skips the run.
 """
 
 import argparse
@@ -49,8 +64,16 @@ import psutil
 NODES = ('serial_driver', 'estimator')
 PROCESSES = (*NODES, 'board')
 GOAL_RATE_HZ = 100.0
-GOAL_P99_MS = 10.0
+GOAL_P99_MS = 5.0
+#: The latency goal holds only on a host whose own timer jitter p99 is at most this.
+GOAL_JITTER_P99_MS = 1.0
+#: {rate Hz: {node: most CPU, % of one core}}.
+GOAL_CPU_PERCENT = {50.0: {'estimator': 5.0, 'serial_driver': 3.0}, 200.0: {'estimator': 20.0}}
+#: Rates at which no frame may be dropped.
+GOAL_NO_DROP_RATES_HZ = (100.0, 200.0)
 GOAL_GROWTH_MB_PER_H = 5.0
+#: CFS period of the Pi-class quota, us.
+QUOTA_PERIOD_US = 10_000
 #: Seconds after the first estimate before measuring (discovery, tare, caches).
 WARMUP_S = 5.0
 #: Seconds at the end of a window whose frames may still be in flight.
@@ -137,15 +160,23 @@ def growth_mb_per_h(times_s, rss):
     return float(np.polyfit(times_s, rss, 1)[0] * 3600.0)
 
 
-def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0):
-    """Run one follower at ``rate_hz`` for ``seconds`` of measurement; return its figures."""
+def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0,
+             confine=None):
+    """
+    Run one follower at ``rate_hz`` for ``seconds`` of measurement; return its figures.
+
+    ``confine({node name: pid})``, when given, is called once the nodes run (before the
+    board starts): the Pi-class run's pinning and quota.
+    """
     from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
     from lateral_line_estimator.offline.stack import FollowerStack
 
     namespace = f'/bench_{uuid.uuid4().hex[:8]}'
     poses = []
     stack = FollowerStack(namespace, work_dir, domain_id, models_dir)
+    estimates = []
     monitor = EstimateMonitor([namespace],
+                              on_states=lambda *_: estimates.append(None),
                               on_pose=lambda _, receive, stamp: poses.append((receive, stamp)))
     # The receiving end is part of the measurement: keep its full collections short,
     # as the nodes do (nodes/run.py).
@@ -154,13 +185,16 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
     rss_times, rss_rows = [], []
     try:
         stack.start_nodes()
+        if confine is not None:
+            confine({name: stack.children[name].pid for name in NODES})
         deadline = time.monotonic() + 60.0
         while not monitor.connected(namespace):
             if stack.failed() or time.monotonic() > deadline:
                 raise RuntimeError(f'the nodes did not come up: {stack.failed()}')
             time.sleep(0.05)
+        # A loaded host can take more than the default 10 s to start the board.
         stack.start_board(['--state', 'alpha=0.35', '--rate-hz', str(rate_hz),
-                           '--lead-in-s', '3', '--send-log', str(send_log)])
+                           '--lead-in-s', '3', '--send-log', str(send_log)], wait_s=60.0)
         processes = sample_processes(stack)
         while not poses:
             if stack.failed() or time.monotonic() > deadline:
@@ -189,6 +223,8 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
     return {
         'rate_hz': rate_hz,
         'seconds': elapsed,
+        'confined': confine is not None,
+        'estimates_received': len(estimates),
         **figures,
         'cpu_percent': {name: 100.0 * (cpu_after[name] - cpu_before[name]) / elapsed
                         for name in PROCESSES},
@@ -198,6 +234,65 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0)
                                                       rss[name][keep])
                                 for name in NODES},
     }
+
+
+class CpuQuota:
+    """
+    Per-node cpu cgroups with a CFS quota, and pinning: the Pi-class run's confinement.
+
+    ``share`` is the fraction of one core each node may use. Works with the cgroup v1
+    cpu controller (``cpu.cfs_quota_us``) or cgroup v2 (``cpu.max``); :meth:`available`
+    says why not when neither can be written. :meth:`close` removes the groups.
+    """
+
+    def __init__(self, share, root=Path('/sys/fs/cgroup')):
+        self.share = float(share)
+        self.groups = []
+        self.base = None
+        self.version = None
+        if (root / 'cpu' / 'cpu.cfs_quota_us').exists():
+            self.base, self.version = root / 'cpu' / f'lateral_line_bench_{os.getpid()}', 1
+        elif (root / 'cgroup.controllers').exists() and 'cpu' in (
+                root / 'cgroup.controllers').read_text().split():
+            self.base, self.version = root / f'lateral_line_bench_{os.getpid()}', 2
+
+    def available(self):
+        """Return None if groups can be made here, else the reason they cannot."""
+        if self.base is None:
+            return 'no cpu cgroup controller under /sys/fs/cgroup'
+        try:
+            self.base.mkdir(exist_ok=True)
+            if self.version == 2:
+                (self.base / 'cgroup.subtree_control').write_text('+cpu')
+        except OSError as error:
+            return f'cannot create {self.base}: {error}'
+        return None
+
+    def confine(self, pids):
+        """Pin each of ``{name: pid}`` to its own core and hold it to the share."""
+        cores = sorted(os.sched_getaffinity(0))
+        quota_us = max(1000, int(round(self.share * QUOTA_PERIOD_US)))
+        for index, (name, pid) in enumerate(sorted(pids.items())):
+            os.sched_setaffinity(pid, {cores[index % len(cores)]})
+            group = self.base / name
+            group.mkdir(exist_ok=True)
+            if self.version == 1:
+                (group / 'cpu.cfs_period_us').write_text(str(QUOTA_PERIOD_US))
+                (group / 'cpu.cfs_quota_us').write_text(str(quota_us))
+            else:
+                (group / 'cpu.max').write_text(f'{quota_us} {QUOTA_PERIOD_US}')
+            # cgroup.procs moves every thread of the process; threads started later follow.
+            (group / 'cgroup.procs').write_text(str(pid))
+            self.groups.append(group)
+
+    def close(self):
+        """Remove the groups (their processes have exited by then)."""
+        for group in [*self.groups, self.base]:
+            if group is not None and group.exists():
+                try:
+                    group.rmdir()
+                except OSError as error:
+                    print(f'could not remove {group}: {error}', file=sys.stderr)
 
 
 def timer_jitter(seconds=10.0, period_s=0.01):
@@ -221,12 +316,13 @@ def timer_jitter(seconds=10.0, period_s=0.01):
 
 def print_table(results):
     """Print one row per rate: frames, latency, CPU and RSS per node."""
-    print(f"{'rate Hz':>8}{'sent':>8}{'dropped':>9}{'lat med ms':>12}{'lat p99 ms':>12}"
+    print(f"{'rate Hz':>12}{'sent':>8}{'dropped':>9}{'lat med ms':>12}{'lat p99 ms':>12}"
           f"{'lat max ms':>12}{'CPU drv %':>11}{'CPU est %':>11}{'CPU board %':>13}"
           f"{'RSS drv MB':>12}{'RSS est MB':>12}{'board late p99 ms':>19}")
     for row in results:
         cpu, rss = row['cpu_percent'], row['rss_mb']
-        print(f"{row['rate_hz']:8g}{row['frames_sent']:8d}{row['frames_dropped']:9d}"
+        label = f"{row['rate_hz']:g}{' (Pi)' if row.get('confined') else ''}"
+        print(f"{label:>12}{row['frames_sent']:8d}{row['frames_dropped']:9d}"
               f"{row['latency_median_ms']:12.2f}{row['latency_p99_ms']:12.2f}"
               f"{row['latency_max_ms']:12.2f}{cpu['serial_driver']:11.1f}"
               f"{cpu['estimator']:11.1f}{cpu['board']:13.1f}"
@@ -238,22 +334,54 @@ def print_table(results):
                   'time); the drop count is an upper bound')
 
 
-def goal_lines(results, soak):
-    """Return the goal checks as text lines (PASS/FAIL)."""
+def _check(passed, text):
+    return f"{'PASS' if passed else 'FAIL'}: {text}"
+
+
+def goal_lines(results, soak, jitter):
+    """Return the goal checks as text lines (PASS/FAIL, or NOT JUDGED for latency)."""
     lines = []
-    at_goal = [row for row in results if row['rate_hz'] == GOAL_RATE_HZ]
-    for row in at_goal:
-        lines.append(f"{'PASS' if row['frames_dropped'] == 0 else 'FAIL'}: "
-                     f"{row['frames_dropped']} frames dropped at {GOAL_RATE_HZ:g} Hz (goal 0)")
-        lines.append(f"{'PASS' if row['latency_p99_ms'] < GOAL_P99_MS else 'FAIL'}: "
-                     f"p99 latency {row['latency_p99_ms']:.2f} ms at {GOAL_RATE_HZ:g} Hz "
-                     f'(goal < {GOAL_P99_MS:g} ms)')
+    for row in results:
+        if row.get('confined'):
+            continue
+        rate = row['rate_hz']
+        for name, most in GOAL_CPU_PERCENT.get(rate, {}).items():
+            cpu = row['cpu_percent'][name]
+            lines.append(_check(cpu <= most, f'{name} CPU {cpu:.1f} % of one core at {rate:g} '
+                                             f'Hz (goal <= {most:g} %)'))
+        if rate in GOAL_NO_DROP_RATES_HZ:
+            lines.append(_check(row['frames_dropped'] == 0,
+                                f"{row['frames_dropped']} frames dropped at {rate:g} Hz "
+                                '(goal 0)'))
+        if rate == GOAL_RATE_HZ:
+            text = (f"p99 latency {row['latency_p99_ms']:.2f} ms at {rate:g} Hz (goal <= "
+                    f'{GOAL_P99_MS:g} ms while the host jitter p99 is <= '
+                    f'{GOAL_JITTER_P99_MS:g} ms)')
+            if jitter['p99_ms'] > GOAL_JITTER_P99_MS:
+                lines.append(f"NOT JUDGED: {text}: host jitter p99 {jitter['p99_ms']:.2f} ms")
+            else:
+                lines.append(_check(row['latency_p99_ms'] <= GOAL_P99_MS, text))
     if soak is not None:
         for name in NODES:
             growth = soak['rss_growth_mb_per_h'][name]
-            lines.append(f"{'PASS' if growth < GOAL_GROWTH_MB_PER_H else 'FAIL'}: {name} RSS "
-                         f"growth {growth:+.2f} MB/h over a {soak['seconds'] / 60:.0f} min soak "
-                         f"at {soak['rate_hz']:g} Hz (goal < {GOAL_GROWTH_MB_PER_H:g} MB/h)")
+            lines.append(_check(growth < GOAL_GROWTH_MB_PER_H,
+                                f'{name} RSS growth {growth:+.2f} MB/h over a '
+                                f"{soak['seconds'] / 60:.0f} min soak at {soak['rate_hz']:g} "
+                                f'Hz (goal < {GOAL_GROWTH_MB_PER_H:g} MB/h)'))
+    return lines
+
+
+def pi_lines(row, slowdown):
+    """Return what the Pi-class run says about a Raspberry Pi 4 (text lines)."""
+    share = 100.0 / slowdown
+    lines = [f"Pi-class run at {row['rate_hz']:g} Hz, each node pinned to one core and held "
+             f'to {share:.0f} % of it (a Pi 4 core, {slowdown:g}x slower): '
+             f"{row['frames_dropped']} of {row['frames_sent']} frames dropped, latency median "
+             f"{row['latency_median_ms']:.2f} ms, p99 {row['latency_p99_ms']:.2f} ms"]
+    for name in NODES:
+        cpu = row['cpu_percent'][name]
+        lines.append(f'  {name}: {cpu:.1f} % of a host core under the quota, about '
+                     f'{cpu * slowdown:.0f} % of a Pi 4 core')
     return lines
 
 
@@ -276,6 +404,13 @@ def build_parser():
     parser.add_argument('--domain-id', type=int,
                         default=int(os.environ.get('ROS_DOMAIN_ID', '42')),
                         help='ROS_DOMAIN_ID (discovery stays on this host)')
+    parser.add_argument('--pi-class', action='store_true',
+                        help='add a run with each node pinned to a core and held to '
+                             '1/--pi-slowdown of it (root, cpu cgroup)')
+    parser.add_argument('--pi-rate-hz', type=float, default=50.0,
+                        help='frame rate of the Pi-class run, Hz')
+    parser.add_argument('--pi-slowdown', type=float, default=3.5,
+                        help="how many times slower a Pi 4 core is than this host's")
     parser.add_argument('--json', type=Path, help='also write the figures to this file')
     return parser
 
@@ -295,25 +430,44 @@ def main(argv=None):
     print('host timer jitter (a bare 100 Hz sleep loop, 10 s): late median '
           f"{jitter['median_ms']:.2f} ms, p99 {jitter['p99_ms']:.2f} ms, max "
           f"{jitter['max_ms']:.2f} ms", flush=True)
-    results, soak = [], None
+    results, soak, pi_row = [], None, None
     with tempfile.TemporaryDirectory(prefix='lateral_line_bench_') as work_dir:
         for rate_hz in args.rates:
             print(f'{rate_hz:g} Hz for {args.seconds:g} s ...', flush=True)
             results.append(run_rate(rate_hz, args.seconds, bundle.path, args.domain_id,
                                     Path(work_dir) / f'rate_{rate_hz:g}'))
+        if args.pi_class:
+            quota = CpuQuota(1.0 / args.pi_slowdown)
+            reason = quota.available()
+            if reason is not None:
+                print(f'Pi-class run skipped: {reason}', flush=True)
+            else:
+                print(f'Pi-class: {args.pi_rate_hz:g} Hz for {args.seconds:g} s ...', flush=True)
+                try:
+                    pi_row = run_rate(args.pi_rate_hz, args.seconds, bundle.path,
+                                      args.domain_id, Path(work_dir) / 'pi_class',
+                                      confine=quota.confine)
+                finally:
+                    quota.close()
         if args.minutes > 0:
             print(f'soak: {args.soak_rate_hz:g} Hz for {args.minutes:g} min ...', flush=True)
             soak = run_rate(args.soak_rate_hz, 60.0 * args.minutes, bundle.path,
                             args.domain_id, Path(work_dir) / 'soak', soak_skip_s=60.0)
-    print_table(results + ([soak] if soak else []))
+    print_table(results + ([pi_row] if pi_row else []) + ([soak] if soak else []))
     if soak is not None:
         rss = soak['rss_growth_mb_per_h']
         print('soak RSS growth (linear fit after the first minute): serial_driver '
               f"{rss['serial_driver']:+.2f} MB/h, estimator {rss['estimator']:+.2f} MB/h")
-    for line in goal_lines(results, soak):
+    print(f'host timer jitter p99 {jitter["p99_ms"]:.2f} ms; load average at the end '
+          f'{os.getloadavg()[0]:.2f}')
+    for line in goal_lines(results, soak, jitter):
         print(line)
+    if pi_row is not None:
+        for line in pi_lines(pi_row, args.pi_slowdown):
+            print(line)
     if args.json is not None:
         args.json.write_text(json.dumps({'host_timer_jitter': jitter, 'rates': results,
+                                         'pi_class': pi_row, 'pi_slowdown': args.pi_slowdown,
                                          'soak': soak}, indent=1) + '\n')
     return 0
 

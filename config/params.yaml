@@ -5,7 +5,7 @@
     port: /dev/ttyACM0                # serial device of the STM32 board (a symlink is fine)
     baud_rate: 921600                 # bit/s; ignored by USB CDC and pseudo-terminals
     frame_format: binary              # binary | csv (docs/protocol.md)
-    frame_id_prefix: lateral_line/    # pressure frame ids: prefix + p0, pl1, ..., pr4
+    frame_id_prefix: lateral_line/    # frame ids: prefix + p0, pl1, ..., pr4; whole frame: prefix + array
     imu_frame_id: lateral_line/imu
     timestamp_mode: smoothed          # smoothed (receive time de-jittered by the MCU clock) | receive
     max_clock_drift_ppm: 100.0        # MCU clock drift the smoothed stamps follow

@@ -57,7 +57,7 @@ from std_srvs.srv import Trigger
 LATENCY_HISTORY = 500
 #: With whole frames nothing waits to be assembled: the timer only watches for a lost
 #: stream, this many times per ``max_gap_s``.
-WATCHDOG_CHECKS_PER_GAP = 5
+WATCHDOG_CHECKS_PER_GAP = 2
 #: Seconds between two warnings about malformed frame messages.
 BAD_FRAME_LOG_PERIOD_S = 5.0
 #: Sensor-data QoS (best effort, volatile) with a 1 s queue at 50 Hz instead of 5

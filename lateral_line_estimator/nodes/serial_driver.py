@@ -50,7 +50,8 @@ PARAMETERS = (
     NodeParameter('frame_format', 'binary', "frame format of the board: 'binary' or 'csv' "
                                             '(docs/protocol.md)'),
     NodeParameter('frame_id_prefix', 'lateral_line/',
-                  'pressure frame ids are this prefix + p0, pl1, ..., pr4'),
+                  'pressure frame ids are this prefix + p0, pl1, ..., pr4; the whole '
+                  "frame's this prefix + array"),
     NodeParameter('imu_frame_id', 'lateral_line/imu', 'frame id of imu/data_raw'),
     NodeParameter('timestamp_mode', 'smoothed',
                   "'smoothed': receive time de-jittered with the MCU clock; 'receive': raw "

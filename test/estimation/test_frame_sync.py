@@ -138,3 +138,73 @@ def test_invalid_settings_are_refused():
         FrameSynchronizer(timeout_s=0.0)
     with pytest.raises(ValueError, match='hold_frames'):
         FrameSynchronizer(hold_frames=-1)
+
+
+def whole_frame(step, skip=(), imu=True):
+    """Return one frame as ``add_frame`` takes it: NaN for the sensors in ``skip``."""
+    pressure = pressures_of(step).copy()
+    for k, name in enumerate(SENSORS):
+        if name in skip:
+            pressure[k] = np.nan
+    return ((step + 1) * PERIOD_NS, pressure, ACCEL if imu else None, GYRO if imu else None)
+
+
+#: A stream with every kind of gap: a short one (held), a long one (withheld, then back),
+#: a lost IMU (held), a frame without any pressure (dropped). (A withheld IMU is the one
+#: case where the two inputs part: see the next test.)
+GAPS = {2: {'skip': ('PL2',)}, 5: {'skip': ('PR4',)}, 6: {'skip': ('PR4',)},
+        7: {'skip': ('PR4',)}, 8: {'skip': ('PR4',), 'imu': False}, 11: {'skip': SENSORS}}
+
+
+def test_whole_frames_give_the_same_frames_as_their_per_sensor_messages():
+    by_sensor = FrameSynchronizer(timeout_s=0.1, hold_frames=2)
+    whole = FrameSynchronizer(timeout_s=0.1, hold_frames=2)
+    from_messages, from_frames = [], []
+    for step in range(16):
+        now_s = 0.02 * step
+        gaps = GAPS.get(step, {})
+        from_messages += feed(by_sensor, step, now_s, **gaps)
+        # Per-sensor frames with a missing message wait for it: a later poll frees them.
+        from_messages += by_sensor.poll(now_s + 0.2)
+        frame = whole.add_frame(*whole_frame(step, **gaps), now_s)
+        # A whole frame waits for nothing.
+        assert whole.pending_frames == 0 and len(frame) == (0 if step == 11 else 1)
+        from_frames += frame
+    assert len(from_frames) == len(from_messages) == 15
+    for mine, theirs in zip(from_frames, from_messages):
+        assert mine.stamp_ns == theirs.stamp_ns
+        for name in ('pressure_pa', 'accel_mps2', 'gyro_radps'):
+            np.testing.assert_array_equal(getattr(mine, name), getattr(theirs, name))
+    assert whole.counts == by_sensor.counts
+    assert whole.counts.dropped == 1
+    # What the hold did: PL2 held at step 2, PR4 held twice, then NaN until it is back.
+    assert from_frames[2].pressure_pa[2] == pressures_of(1)[2]
+    assert np.isnan(from_frames[7].pressure_pa[-1]) and np.isnan(from_frames[8].pressure_pa[-1])
+    assert from_frames[9].pressure_pa[-1] == pressures_of(9)[-1]
+    np.testing.assert_array_equal(from_frames[8].accel_mps2, ACCEL)  # held
+
+
+def test_a_withheld_imu_comes_back_with_the_first_whole_frame_that_has_it():
+    sync = FrameSynchronizer(hold_frames=2)
+    frames = [sync.add_frame(*whole_frame(step, imu=not 1 <= step <= 4), 0.02 * step)[0]
+              for step in range(7)]
+    assert [bool(np.isnan(frame.accel_mps2).any()) for frame in frames] == [
+        False, False, False, True, True, False, False]
+    # The per-sensor input cannot always tell: once the IMU is withheld a frame no longer
+    # waits for it, and when its message comes after the nine pressures (the driver's
+    # order) the frame has gone and the message is late.
+    by_sensor = FrameSynchronizer(timeout_s=0.1, hold_frames=2)
+    for step in range(5):
+        feed(by_sensor, step, 0.02 * step, imu=not 1 <= step <= 4)
+        by_sensor.poll(0.02 * step + 0.2)
+    late = by_sensor.counts.late_messages
+    assert np.isnan(feed(by_sensor, 5, 0.1)[0].accel_mps2).all()
+    assert by_sensor.counts.late_messages == late + 1
+
+
+def test_a_late_or_repeated_whole_frame_is_counted_and_ignored():
+    sync = FrameSynchronizer()
+    assert len(sync.add_frame(*whole_frame(3), 0.0)) == 1
+    assert sync.add_frame(*whole_frame(3), 0.01) == []
+    assert sync.add_frame(*whole_frame(1), 0.02) == []
+    assert sync.counts.late_messages == 2 and sync.counts.complete == 1

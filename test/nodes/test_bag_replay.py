@@ -2,8 +2,11 @@
 bag_replay on a real ROS graph: recorded messages, QoS and names; replay -> estimator node.
 
 The equivalence test replays a recorded yaw sweep at its recorded timing into the
-estimator node (started with the package's params.yaml, as the launch file does) and
-compares every estimate it publishes with ``lateral-line evaluate``'s on the same bag.
+estimator node (started with the package's params.yaml, as the launch file does, on the
+per-sensor input the bag holds) and compares every estimate it publishes with
+``lateral-line evaluate``'s on the same bag; a second one publishes the bag's frames
+whole, as the driver's ``lateral_line/frame``, into the estimator on its default input
+and compares the same way.
 """
 
 import dataclasses
@@ -13,13 +16,15 @@ import subprocess
 import sys
 import time
 
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lateral_line_estimator.estimation.bundle import load_bundle
 from lateral_line_estimator.estimation.settings import read_params_file
-from lateral_line_estimator.layout import NOMINAL
+from lateral_line_estimator.layout import NOMINAL, SENSORS
 from lateral_line_estimator.nodes.bag_replay import BagReplayNode, PARAMETERS
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
 from lateral_line_estimator.nodes.estimator_node import EstimatorNode
+from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC, FrameMessage
 from lateral_line_estimator.offline.bag_evaluation import estimate_bag
 from lateral_line_estimator.offline.bag_recording import record_bag, RecordSettings
 from lateral_line_estimator.offline.bagio import BagReader, IMU_TOPIC, PRESSURE_TOPICS
@@ -30,7 +35,7 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import FluidPressure, Imu
+from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_msgs.msg import Bool, Float64MultiArray
 from support.bag_data import SWEEP_FRAMES
 from support.ros_graph import RosGraph, wait_for
@@ -157,25 +162,21 @@ def test_node_process_replays_then_exits_and_rejects_a_bad_bag(graph, short_bag,
     assert failed.returncode == 1 and 'missing' in failed.stderr
 
 
-def test_replay_into_the_estimator_node_equals_evaluate(graph, bag_bundle, sweep_bag):
-    """Estimates at every stamp equal, except around frames with dropped messages."""
-    settings = read_params_file(default_params_file())  # as the launch file passes it
+def estimator_as_launched(graph, bundle, input_topics):
+    """Start the estimator with params.yaml's values (as the launch file passes them)."""
+    settings = read_params_file(default_params_file())
     overrides = [Parameter(name, value=value)
                  for name, value in dataclasses.asdict(settings).items()
                  if name not in ('models_dir', 'states', 'input_topics')]
-    overrides.append(Parameter('models_dir', value=str(bag_bundle)))
-    # The bag has the per-sensor topics only (recorded before the whole-frame one).
-    overrides.append(Parameter('input_topics', value='sensors'))
+    overrides.append(Parameter('models_dir', value=str(bundle)))
+    overrides.append(Parameter('input_topics', value=input_topics))
     estimator = graph.add(EstimatorNode(namespace=graph.namespace, context=graph.context,
                                         parameter_overrides=overrides))
-    listener = Listener(graph, [(Float64MultiArray, 'relative_states', RELIABLE),
-                                (PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
-    replay = replay_node(graph, sweep_bag, rate=1.0, start_delay_s=1.0, topics=SENSOR_TOPICS)
-    assert wait_for(lambda: listener.matched() and all(
-        publisher.get_subscription_count() > 0
-        for publisher in replay.publishers_by_topic.values()))
-    replay.start()
-    assert replay.finished.wait(60)
+    return estimator, settings
+
+
+def check_equals_evaluate(estimator, listener, bundle, bag, settings):
+    """Every estimate equals ``evaluate``'s at its stamp, but around damaged frames."""
     counts = estimator.sync.counts
     poses = listener.received['relative_pose']
     assert wait_for(lambda: len(poses) == counts.complete + counts.partial, 5)
@@ -184,7 +185,7 @@ def test_replay_into_the_estimator_node_equals_evaluate(graph, bag_bundle, sweep
     poses = list(poses)
     assert len(states) == len(poses) == counts.complete + counts.partial
 
-    expected = estimate_bag(load_bundle(bag_bundle), sweep_bag, settings=settings)
+    expected = estimate_bag(load_bundle(bundle), bag, settings=settings)
     row_of = {int(stamp): row for row, stamp in enumerate(expected.stamp_ns)}
     # Messages the best-effort transport dropped: frames missing any of their ten.
     damaged_frames = SWEEP_FRAMES - counts.complete
@@ -210,12 +211,71 @@ def test_replay_into_the_estimator_node_equals_evaluate(graph, bag_bundle, sweep
     # A held pressure reaches the smoothing, feature and aggregation windows; a held IMU
     # reading also the attitude low-pass, whose memory of it is below 1 % after 5 time
     # constants (it decays, never exactly: so the bound, not equality, after a drop).
-    settings = load_bundle(bag_bundle).pretreatment
-    attitude_frames = round(5 * settings.attitude_tau_s * settings.rate_hz)
+    pretreatment = load_bundle(bundle).pretreatment
+    attitude_frames = round(5 * pretreatment.attitude_tau_s * pretreatment.rate_hz)
     assert mismatched <= damaged_frames * (max(expected.settle_frames.values())
                                            + attitude_frames)
     if damaged_frames == 0:
         assert mismatched == 0 and len(poses) == SWEEP_FRAMES
+
+
+def test_replay_into_the_estimator_node_equals_evaluate(graph, bag_bundle, sweep_bag):
+    """Estimates at every stamp equal, except around frames with dropped messages."""
+    # The bag has the per-sensor topics only (recorded before the whole-frame one).
+    estimator, settings = estimator_as_launched(graph, bag_bundle, 'sensors')
+    listener = Listener(graph, [(Float64MultiArray, 'relative_states', RELIABLE),
+                                (PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
+    replay = replay_node(graph, sweep_bag, rate=1.0, start_delay_s=1.0, topics=SENSOR_TOPICS)
+    assert wait_for(lambda: listener.matched() and all(
+        publisher.get_subscription_count() > 0
+        for publisher in replay.publishers_by_topic.values()))
+    replay.start()
+    assert replay.finished.wait(60)
+    check_equals_evaluate(estimator, listener, bag_bundle, sweep_bag, settings)
+
+
+def bag_frames(path):
+    """Return the bag's frames whole: [(stamp ns, nine pressures Pa or NaN, accel, gyro)]."""
+    frames = {}
+
+    def frame(stamp):
+        return frames.setdefault(stamp, [np.full(len(SENSORS), math.nan), None, None])
+
+    with BagReader(path) as bag:
+        for kind, _, *fields in bag.lateral_line_messages():
+            if kind == 'pressure':
+                sensor, stamp, value = fields
+                frame(stamp)[0][SENSORS.index(sensor)] = value
+            elif kind == 'imu':
+                stamp, accel, gyro = fields
+                frame(stamp)[1:] = [accel.tolist(), gyro.tolist()]
+    return [(stamp, *frames[stamp]) for stamp in sorted(frames)]
+
+
+def test_the_bag_as_whole_frames_into_the_estimator_node_equals_evaluate(graph, bag_bundle,
+                                                                         sweep_bag):
+    """The frame input gives evaluate's estimates too: the bag's frames, published whole."""
+    estimator, settings = estimator_as_launched(graph, bag_bundle, 'frame')
+    listener = Listener(graph, [(Float64MultiArray, 'relative_states', RELIABLE),
+                                (PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
+    board = graph.add(rclpy.create_node('board', namespace=graph.namespace,
+                                        context=graph.context))
+    publisher = board.create_publisher(PointCloud2, FRAME_TOPIC, RELIABLE)
+    assert wait_for(lambda: listener.matched() and publisher.get_subscription_count() > 0)
+    time.sleep(0.5)
+    frames = bag_frames(sweep_bag)
+    assert len(frames) == SWEEP_FRAMES
+    message = FrameMessage('lateral_line/array')
+    start = time.monotonic()
+    for index, (stamp, pressure, accel, gyro) in enumerate(frames):
+        imu_valid = accel is not None
+        publisher.publish(message.fill(
+            Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
+            np.nan_to_num(pressure).tolist(), np.isfinite(pressure).tolist(),
+            accel if imu_valid else (0.0,) * 3, gyro if imu_valid else (0.0,) * 3,
+            imu_valid))
+        time.sleep(max(0.0, start + (index + 1) * 0.01 - time.monotonic()))  # 100 Hz
+    check_equals_evaluate(estimator, listener, bag_bundle, sweep_bag, settings)
 
 
 def test_params_yaml_holds_every_parameter_with_its_default(graph, short_bag):

@@ -154,12 +154,12 @@ class EstimateCollector:
         return {}
 
 
-def start_estimator(graph, bundle_dir, **parameters):
+def start_estimator(graph, bundle_dir, cli_args=None, **parameters):
     overrides = [Parameter(name, value=value)
                  for name, value in {'models_dir': str(bundle_dir), 'diagnostics_period_s': 0.2,
                                      **parameters}.items()]
     return graph.add(EstimatorNode(namespace=graph.namespace, context=graph.context,
-                                   parameter_overrides=overrides))
+                                   parameter_overrides=overrides, cli_args=cli_args))
 
 
 def side_node(graph, name):
