@@ -71,6 +71,17 @@ def stamp_ns(header):
     return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
+class _Output:
+    """One estimate topic: its publisher, its message builder and the message it refills."""
+
+    def __init__(self, publisher, build):
+        self.publisher = publisher
+        # build(estimate_set, message or None) -> the message, refilled when one is given
+        # (building one costs more than refilling it).
+        self.build = build
+        self.message = None
+
+
 class EstimatorNode(Node):
     """Subscribe to the sensors, estimate, publish; see the module docstring."""
 
@@ -100,8 +111,12 @@ class EstimatorNode(Node):
         self._states_publisher = self.create_publisher(Float64MultiArray, 'relative_states', 10)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                             10)
-        # Refilled for every estimate (building them costs more than filling them).
-        self._messages = {'estimates': None, 'pose': None, 'states': None}
+        self._outputs = [
+            _Output(self._estimates_publisher, lambda estimate_set, message:
+                    relative_estimates_message(estimate_set, self.frame_id, message)),
+            _Output(self._pose_publisher, lambda estimate_set, message:
+                    relative_pose_message(estimate_set, self.frame_id, message)),
+            _Output(self._states_publisher, relative_states_message)]
         if self.input_topics == 'frame':
             self.create_subscription(PointCloud2, FRAME_TOPIC, self._on_frame, SENSOR_QOS)
             sync_period_s = settings.max_gap_s / WATCHDOG_CHECKS_PER_GAP
@@ -203,18 +218,10 @@ class EstimatorNode(Node):
 
     def _publish(self, estimate_set):
         # A message no subscriber has matched reaches nobody: skip building and writing it.
-        messages = self._messages
-        if self._estimates_publisher.get_subscription_count():
-            messages['estimates'] = relative_estimates_message(estimate_set, self.frame_id,
-                                                               messages['estimates'])
-            self._estimates_publisher.publish(messages['estimates'])
-        if self._pose_publisher.get_subscription_count():
-            messages['pose'] = relative_pose_message(estimate_set, self.frame_id,
-                                                     messages['pose'])
-            self._pose_publisher.publish(messages['pose'])
-        if self._states_publisher.get_subscription_count():
-            messages['states'] = relative_states_message(estimate_set, messages['states'])
-            self._states_publisher.publish(messages['states'])
+        for output in self._outputs:
+            if output.publisher.get_subscription_count():
+                output.message = output.build(estimate_set, output.message)
+                output.publisher.publish(output.message)
 
     def _on_tare(self, request, response):
         self.estimator.request_tare()
