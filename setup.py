@@ -62,6 +62,11 @@ setup(
             'distributed',
             'joblib>=1.4',
         ],
+        # Profiling the nodes (benchmarks/README.md, issue 16): py-spy samples a running
+        # node's Python and native frames.
+        'bench': [
+            'py-spy',
+        ],
         'test': [
             'pytest',
             'hypothesis',
