@@ -5,7 +5,7 @@
     port: /dev/ttyACM0                # serial device of the STM32 board (a symlink is fine)
     baud_rate: 921600                 # bit/s; ignored by USB CDC and pseudo-terminals
     frame_format: binary              # binary | csv (docs/protocol.md)
-    frame_id_prefix: lateral_line/    # pressure frame ids: prefix + p0, pl1, ..., pr4
+    frame_id_prefix: lateral_line/    # frame ids: prefix + p0, pl1, ..., pr4; whole frame: prefix + array
     imu_frame_id: lateral_line/imu
     timestamp_mode: smoothed          # smoothed (receive time de-jittered by the MCU clock) | receive
     max_clock_drift_ppm: 100.0        # MCU clock drift the smoothed stamps follow
@@ -31,6 +31,7 @@
     sync_timeout_s: 0.1               # wait for a frame's missing messages
     sync_hold_frames: 5               # frames a lost sensor reading is held before it counts as missing
     diagnostics_period_s: 1.0
+    input_topics: frame               # frame: the driver's lateral_line/frame | sensors: per-sensor topics (older bags)
 /**/bag_replay:
   ros__parameters:
     bag: ''                           # bag directory or file to replay (required)
