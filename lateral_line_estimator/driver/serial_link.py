@@ -7,7 +7,9 @@ reads whatever bytes arrive, feeds the frame parser, turns each frame into
 ``(readings, stamp_ns)`` to a callback, from the thread itself. A missing or vanished
 port is never fatal: the thread retries every ``reconnect_period_s`` and resumes when
 the port is back. :meth:`SerialLink.status` gives a consistent snapshot of everything
-the diagnostics report.
+the diagnostics report. :meth:`SerialLink.stop` ends the thread within a bounded time,
+and once it has returned no callback runs any more: its owner may then free what the
+callbacks use (the node's publishers and logger).
 """
 
 from dataclasses import dataclass
@@ -40,6 +42,10 @@ RECONNECT_PERIOD_S_BOUNDS = (0.01, 3600.0)
 STUCK_FRAMES_BOUNDS = (2, 100_000)
 #: After the first, an unexpected reader error is logged at most once per this many s.
 ERROR_LOG_PERIOD_S = 10.0
+#: Seconds :meth:`SerialLink.stop` waits for the reader: it notices the stop within a
+#: read timeout (0.05 s) or at once while waiting to retry the port, unless a callback
+#: of its own blocks.
+STOP_TIMEOUT_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -101,7 +107,8 @@ class SerialLink:
 
     ``clock_ns`` returns the host time in ns that stamps are based on (the node passes
     its ROS clock); ``log(level, text)`` with level 'info', 'warn' or 'error' reports
-    port events (once per change, not once per retry).
+    port events (once per change, not once per retry). Both run on the reader thread,
+    one at a time, and never after :meth:`stop` has returned.
     """
 
     def __init__(self, settings, on_readings, clock_ns=time.time_ns, log=None):
@@ -114,6 +121,9 @@ class SerialLink:
         self._smoother = StampSmoother(settings.max_clock_drift_ppm)
         self._variance = np.asarray(settings.pressure_variance_pa2, dtype=float)
         self._lock = threading.Lock()
+        # Held while a callback runs; ``_closed`` under it means no callback may start.
+        self._callback_lock = threading.Lock()
+        self._closed = False
         self._stop = threading.Event()
         self._thread = None
         self._serial = None
@@ -135,17 +145,38 @@ class SerialLink:
     def start(self):
         """Start the reader thread (it opens the port)."""
         self._stop.clear()
+        self._closed = False
         self._thread = threading.Thread(target=self._run, name='serial_link', daemon=True)
         self._thread.start()
 
-    def stop(self):
-        """Stop the reader thread and close the port; returns within a read timeout."""
+    def stop(self, timeout_s=STOP_TIMEOUT_S):
+        """
+        Stop the reader thread and close the port; return True if the thread has ended.
+
+        Waits up to ``timeout_s`` for a callback in progress and then for the thread.
+        Afterwards no callback starts, even from a thread that did not end in time (it
+        stays a daemon that ends with the process).
+        """
         self._stop.set()
+        taken = self._callback_lock.acquire(timeout=timeout_s)
+        self._closed = True
+        if taken:
+            self._callback_lock.release()
+        ended = True
         if self._thread is not None:
-            self._thread.join()
+            self._thread.join(timeout_s)
+            ended = not self._thread.is_alive()
             self._thread = None
-        self._close()
+        if ended:
+            self._close()
         self._state = PORT_CLOSED
+        return ended
+
+    def _callback(self, function, *args):
+        """Run ``function(*args)`` (a callback of the owner) unless the link is stopped."""
+        with self._callback_lock:
+            if not self._closed:
+                function(*args)
 
     def status(self):
         """Return a snapshot dict of port state, parser counters and withheld readings."""
@@ -215,7 +246,8 @@ class SerialLink:
             if due:
                 self._last_error_log = now
         if due:
-            self._log('error', f'serial reader error #{count} ({error!r}); reading goes on')
+            self._callback(self._log, 'error',
+                           f'serial reader error #{count} ({error!r}); reading goes on')
 
     def _read(self):
         """
@@ -242,8 +274,9 @@ class SerialLink:
             port.reset_input_buffer()
         except Exception as error:  # noqa: B902 - pyserial and termios raise many kinds
             if self._state != PORT_WAITING:
-                self._log('warn', f'serial port {self.settings.port} unavailable ({error}); '
-                                  f'retrying every {self.settings.reconnect_period_s} s')
+                self._callback(self._log, 'warn',
+                               f'serial port {self.settings.port} unavailable ({error}); '
+                               f'retrying every {self.settings.reconnect_period_s} s')
             with self._lock:
                 self._state, self._port_error = PORT_WAITING, str(error)
             return False
@@ -255,13 +288,13 @@ class SerialLink:
             self._smoother.reset()
             self._state, self._port_error = PORT_OPEN, ''
             self._opened += 1
-        self._log('info', f'serial port {self.settings.port} open '
-                          f'({self.settings.frame_format} frames)')
+        self._callback(self._log, 'info', f'serial port {self.settings.port} open '
+                                          f'({self.settings.frame_format} frames)')
         return True
 
     def _lost(self, error):
-        self._log('error', f'serial port {self.settings.port} lost ({error}); '
-                           f'retrying every {self.settings.reconnect_period_s} s')
+        self._callback(self._log, 'error', f'serial port {self.settings.port} lost ({error}); '
+                                           f'retrying every {self.settings.reconnect_period_s} s')
         self._close()
         with self._lock:
             self._port_errors += 1
@@ -292,10 +325,10 @@ class SerialLink:
                 stamp_ns = max(receive_ns, self._last_stamp_ns + 1)
             self._last_stamp_ns = stamp_ns
         try:
-            self._on_readings(readings, stamp_ns)
+            self._callback(self._on_readings, readings, stamp_ns)
         except Exception as error:  # noqa: B902 - a consumer bug must not kill the reader
             with self._lock:
                 self._callback_errors += 1
                 first = self._callback_errors == 1
             if first:
-                self._log('error', f'frame callback failed: {error!r}')
+                self._callback(self._log, 'error', f'frame callback failed: {error!r}')

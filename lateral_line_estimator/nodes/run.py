@@ -1,9 +1,29 @@
 """
 The start-up and shutdown every node's ``main`` shares: init, run, clean exit, exit code.
 
-``rclpy.init`` installs rclpy's SIGINT and SIGTERM handlers, so both end a node like
-Ctrl-C does: a clean shutdown and exit code 0. An error the node raises while it is
-built or run exits with code 1 after one message.
+SIGINT and SIGTERM stop a node the same way, and both exit with code 0. ``rclpy.init``
+installs rclpy's handlers for both: they shut the ROS context down from a native thread
+of rclpy's own, which wakes the executor, and ``spin`` returns. That shutdown lands at
+any point of what the main thread is doing: inside a timer or subscription callback
+that is publishing (``RCLError: Failed to publish: publisher's context is invalid``),
+while the executor builds its wait set (``failed to initialize wait set``) or takes a
+message. Such an error, raised once the context is no longer ok, is that stop and ends
+the node cleanly; the same errors while the context is still ok are real and are raised
+(a traceback and exit code 1). For SIGINT, Python's own handler would also raise
+``KeyboardInterrupt`` at whatever line the main thread runs next, the cleanup below
+included; ``run_node`` installs a handler that only lets rclpy's shutdown happen, so
+SIGINT is SIGTERM and nothing interrupts the cleanup. An error the node raises while it
+is built or run, from ``errors``, exits with code 1 after one message.
+
+The cleanup destroys the node (its own ``destroy_node`` first stops whatever thread of
+its own still uses the publishers) and shuts rclpy down. Destroying the process's last
+node deletes its DDS participant, and Fast DDS 2.14 (the Jazzy wheels') can hang there
+for good when a discovery message of a peer that is stopping at the same moment is
+being handled (docs/estimator.md, "Stopping"): the main thread then spins in native code
+and never returns to Python, so no signal handler of Python runs again. As the last
+resort against that, the cleanup runs under ``faulthandler.dump_traceback_later(...,
+exit=True)``, which fires without the GIL: after ``CLEANUP_TIMEOUT_S`` it writes every
+thread's stack to standard error and exits with code 1.
 
 ``SIGUSR1`` writes every thread's Python stack to standard error (``faulthandler``): a
 node that ignores SIGINT and SIGTERM gets it before SIGKILL
@@ -21,7 +41,15 @@ import signal
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+
+#: Seconds the cleanup (destroy the node, shut rclpy down) may take before the process
+#: exits with its stacks written: within the 3 s a stop may take, far above the
+#: 0.1-0.3 s it takes.
+CLEANUP_TIMEOUT_S = 2.0
+
+
+def _stop_requested(signum, frame):
+    """Let rclpy's SIGINT handler, which chains to this one, stop the node alone."""
 
 
 def run_node(name, node_factory, args=None, errors=(ValueError,), report=None,
@@ -30,27 +58,40 @@ def run_node(name, node_factory, args=None, errors=(ValueError,), report=None,
     Run one node from ``rclpy.init(args=args)`` to shutdown; return the exit code.
 
     ``node_factory()`` builds the node, then ``spin(node)`` runs it until it returns or
-    SIGINT/SIGTERM arrives (exit code 0). An exception in ``errors`` raised by either
-    goes to ``report(error)`` (default: ``<name>: <error>`` printed to standard error)
-    and gives exit code 1. In every case the node is destroyed and rclpy shut down.
+    SIGINT/SIGTERM shuts the context down (exit code 0). An exception in ``errors``
+    raised by either while the context is ok goes to ``report(error)`` (default:
+    ``<name>: <error>`` printed to standard error) and gives exit code 1; any other
+    exception while the context is ok propagates. In every case the node is destroyed
+    and rclpy shut down, within ``CLEANUP_TIMEOUT_S``.
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
+    # Before rclpy.init, which keeps the C handler it finds and calls it on SIGINT; it
+    # stays for the rest of the process, which ends with this function.
+    signal.signal(signal.SIGINT, _stop_requested)
     rclpy.init(args=args)
+    context = rclpy.get_default_context()
     node = None
+    code = 0
     try:
         node = node_factory()
         gc.freeze()
         spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except errors as error:
-        if report is None:
-            print(f'{name}: {error}', file=sys.stderr)
-        else:
-            report(error)
-        return 1
+    except Exception as error:  # noqa: B902 - sorted out by the context's state below
+        if context.ok() and isinstance(error, errors):
+            if report is None:
+                print(f'{name}: {error}', file=sys.stderr)
+            else:
+                report(error)
+            code = 1
+        elif context.ok():
+            raise
+        # Otherwise a signal shut the context down under the running callback or wait.
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        faulthandler.dump_traceback_later(CLEANUP_TIMEOUT_S, exit=True)
+        try:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
+    return code

@@ -134,8 +134,10 @@ class SerialDriverNode(Node):
             diagnostic_array(self.get_clock().now().to_msg(), statuses))
 
     def destroy_node(self):
-        """Stop the reader thread before the publishers go away."""
-        self.link.stop()
+        """Stop the reader thread, which publishes and logs, before the publishers go away."""
+        if not self.link.stop():
+            self.get_logger().warning('serial reader did not end in time; its frames and '
+                                      'messages are dropped from now on')
         super().destroy_node()
 
 

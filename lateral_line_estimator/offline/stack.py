@@ -30,6 +30,10 @@ from lateral_line_estimator.paths import default_params_file, PACKAGE, share_dir
 STOP_GRACE_S = 5.0
 #: Seconds a hung child gets to write its stacks (SIGUSR1) before SIGKILL.
 _STACK_DUMP_S = 0.5
+#: Seconds a node may take to exit after SIGINT or SIGTERM (issue 16's shutdown goal).
+EXIT_TIMEOUT_S = 3.0
+#: Where a Python traceback starts in a log.
+TRACEBACK = 'Traceback (most recent call last)'
 
 #: prctl option that makes Linux signal a child when its parent dies.
 _PR_SET_PDEATHSIG = 1
@@ -161,6 +165,26 @@ def stop_children(children, grace_s=STOP_GRACE_S):
     return {child.name: child.process.returncode for child in children}
 
 
+def signal_and_time(children, signum, timeout_s=EXIT_TIMEOUT_S):
+    """
+    Send ``signum`` to the children's process groups at once; return how each exited.
+
+    Returns {name: (exit code, seconds from the signal to the exit)}; a child still
+    running after ``timeout_s`` gives (None, None) and is left running, for the caller's
+    :func:`stop_children` (which logs its stacks).
+    """
+    start = time.monotonic()
+    for child in children:
+        child.signal_group(signum)
+    exits = {}
+    while len(exits) < len(children) and time.monotonic() - start <= timeout_s:
+        for child in children:
+            if child.name not in exits and not child.running():
+                exits[child.name] = (child.process.returncode, time.monotonic() - start)
+        time.sleep(0.005)
+    return {child.name: exits.get(child.name, (None, None)) for child in children}
+
+
 class FollowerStack:
     """
     One follower: ``virtual_stm32`` -> ``serial_driver`` -> ``estimator`` in ``namespace``.
@@ -226,6 +250,49 @@ class FollowerStack:
         """Return {name: log tail} of the children that exited although not stopped."""
         return {name: child.log_text()[-2000:] for name, child in self.children.items()
                 if not child.running()}
+
+    def wait_for_log(self, name, text, timeout_s):
+        """Wait until child ``name`` has logged ``text``; raise RuntimeError after timeout_s."""
+        child = self.children[name]
+        deadline = time.monotonic() + timeout_s
+        while text not in child.log_text():
+            if time.monotonic() > deadline or not child.running():
+                raise RuntimeError(f'{name} did not log {text!r} in {timeout_s:g} s: '
+                                   f'{child.log_text()[-2000:]}')
+            time.sleep(0.02)
+
+    def lose_port(self, timeout_s=10.0):
+        """Stop the board (the cable goes) and wait until the driver logs the lost port."""
+        stop_children([self.children['board']])
+        self.wait_for_log('serial_driver', f'serial port {self.link} lost', timeout_s)
+
+    def start_stop_cycle(self, signum, lose_port, estimates_flowing, board_options=(),
+                         timeout_s=EXIT_TIMEOUT_S, startup_s=60.0,
+                         stop_nodes=signal_and_time):
+        """
+        Start the stack, wait for estimates, then stop both nodes with ``signum``.
+
+        ``estimates_flowing()`` says when the estimator's output arrives (the caller
+        listens); with ``lose_port`` the board is stopped first and the driver's lost-port
+        message awaited. ``stop_nodes(children, signum, timeout_s)`` signals the two
+        nodes (default :func:`signal_and_time`, whose {node: (exit code, seconds)} is
+        returned; a wrapper may look at a hung node before it is stopped). Everything is
+        stopped afterwards (a hung node's log then holds its Python stacks).
+        """
+        try:
+            self.start_nodes()
+            self.start_board(board_options)
+            deadline = time.monotonic() + startup_s
+            while not estimates_flowing():
+                if self.failed() or time.monotonic() > deadline:
+                    raise RuntimeError(f'no estimates in {startup_s:g} s: {self.failed()}')
+                time.sleep(0.02)
+            if lose_port:
+                self.lose_port()
+            return stop_nodes([self.children['serial_driver'], self.children['estimator']],
+                              signum, timeout_s)
+        finally:
+            self.stop()
 
     def stop(self):
         """Stop the board first (the driver sees the cable go), then the nodes; return codes."""
