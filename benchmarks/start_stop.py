@@ -11,7 +11,8 @@ this process receives the estimator's ``relative_pose``, both nodes get the same
 at once: SIGINT and SIGTERM alternate, and every third cycle the board is stopped
 first and the driver's "serial port ... lost" message awaited (a pulled cable, the
 reconnect loop running). A cycle is clean when both nodes exit with code 0 within 3 s
-of the signal and neither log holds a Python traceback. It prints the counts, the
+of the signal and neither log holds a Python traceback; a cycle whose children did not
+start within 60 s (a loaded host) is counted apart. It prints the counts, the
 slowest exit, and per failure each node's exit code and the tail of its log (standard
 output and error); a node still running after 3 s is stopped by
 ``stop_children`` (SIGINT, SIGTERM, then SIGUSR1 for its Python stacks, then SIGKILL),
@@ -62,15 +63,13 @@ def run_cycles(cycles, models_dir, domain_id, work_dir, native, timeout_s):
     """Run the cycles; return one dict per cycle: signal, lost port, per node exit."""
     from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
     from lateral_line_estimator.offline.stack import (FollowerStack, signal_and_time,
-                                                      TRACEBACK)
+                                                      start_stop_plan, TRACEBACK)
 
     namespace = f'/start_stop_{uuid.uuid4().hex[:8]}'
     poses = PoseCounter()
     rows = []
     with EstimateMonitor([namespace], on_pose=poses):
-        for index in range(cycles):
-            signum = signal.SIGINT if index % 2 == 0 else signal.SIGTERM
-            lose_port = index % 3 == 2
+        for index, (signum, lose_port) in enumerate(start_stop_plan(cycles)):
             stack = FollowerStack(namespace, Path(work_dir) / f'cycle_{index:03d}', domain_id,
                                   models_dir)
             seen = poses.count
@@ -102,26 +101,35 @@ def run_cycles(cycles, models_dir, domain_id, work_dir, native, timeout_s):
                          'nodes': nodes, 'logs': str(stack.work_dir)})
             slowest = max((node['seconds'] or timeout_s for node in nodes.values()),
                           default=float('nan'))
+            outcome = ('did not start' if error else 'clean' if clean else 'FAILED')
             print(f"cycle {index + 1}/{cycles}: {rows[-1]['signal']}"
-                  f"{' after port lost' if lose_port else ''}: "
-                  f"{'clean' if clean else 'FAILED'} (slowest exit {slowest:.2f} s)",
-                  flush=True)
+                  f"{' after port lost' if lose_port else ''}: {outcome}"
+                  + ('' if error else f' (slowest exit {slowest:.2f} s)'), flush=True)
     return rows
 
 
 def summary(rows):
-    """Return the one-line count: clean cycles overall, per signal, after a lost port."""
+    """
+    Return the one-line count: clean stops overall, per signal, after a lost port.
+
+    A cycle that never got to the stop (a child that did not start in time on a loaded
+    host) says nothing about stopping: it is counted apart, as not started.
+    """
+    stopped = [row for row in rows if row['error'] is None]
+
     def count(selected):
         return f"{sum(row['clean'] for row in selected)}/{len(selected)}"
 
-    exits = [node['seconds'] for row in rows for node in row['nodes'].values()
+    exits = [node['seconds'] for row in stopped for node in row['nodes'].values()
              if node['seconds'] is not None]
     slowest = f'{max(exits):.2f} s' if exits else 'n/a'
-    return (f'start-stop: {count(rows)} clean '
-            f"(SIGINT {count([row for row in rows if row['signal'] == 'SIGINT'])}, "
-            f"SIGTERM {count([row for row in rows if row['signal'] == 'SIGTERM'])}, "
-            f"after port lost {count([row for row in rows if row['lost_port']])}); "
-            f'slowest exit {slowest}')
+    not_started = len(rows) - len(stopped)
+    return (f'start-stop: {count(stopped)} clean '
+            f"(SIGINT {count([row for row in stopped if row['signal'] == 'SIGINT'])}, "
+            f"SIGTERM {count([row for row in stopped if row['signal'] == 'SIGTERM'])}, "
+            f"after port lost {count([row for row in stopped if row['lost_port']])}); "
+            f'slowest exit {slowest}'
+            + (f'; {not_started} of {len(rows)} cycles did not start' if not_started else ''))
 
 
 def failure_lines(rows, timeout_s):
@@ -134,7 +142,7 @@ def failure_lines(rows, timeout_s):
                      f"{', after port lost' if row['lost_port'] else ''}), logs in "
                      f"{row['logs']}:")
         if row['error']:
-            lines.append(f"  did not get to the stop: {row['error'][:2000]}")
+            lines.append(f"  did not start: {row['error'][:2000]}")
         for name, node in row['nodes'].items():
             code = (f"exit code {node['code']} after {node['seconds']:.2f} s"
                     if node['code'] is not None else f'still running after {timeout_s:g} s')

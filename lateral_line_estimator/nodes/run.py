@@ -15,15 +15,18 @@ included; ``run_node`` installs a handler that only lets rclpy's shutdown happen
 SIGINT is SIGTERM and nothing interrupts the cleanup. An error the node raises while it
 is built or run, from ``errors``, exits with code 1 after one message.
 
-The cleanup destroys the node (its own ``destroy_node`` first stops whatever thread of
-its own still uses the publishers) and shuts rclpy down. Destroying the process's last
-node deletes its DDS participant, and Fast DDS 2.14 (the Jazzy wheels') can hang there
-for good when a discovery message of a peer that is stopping at the same moment is
-being handled (docs/estimator.md, "Stopping"): the main thread then spins in native code
-and never returns to Python, so no signal handler of Python runs again. As the last
-resort against that, the cleanup runs under ``faulthandler.dump_traceback_later(...,
-exit=True)``, which fires without the GIL: after ``CLEANUP_TIMEOUT_S`` it writes every
-thread's stack to standard error and exits with code 1.
+The cleanup detaches the node's DDS participant from discovery, destroys the node (its
+own ``destroy_node`` first stops whatever thread of its own still uses the publishers)
+and shuts rclpy down. Destroying the process's last node deletes its DDS participant,
+and Fast DDS 2.14 (the Jazzy wheels') hangs there for good when a discovery callback
+is running at that moment, typically for a peer that stops at the same time: the main
+thread spins in native code and never returns to Python, so no signal handler of
+Python runs again. ``dds_teardown.detach_discovery`` takes that step first the way
+that cannot hang (its module docstring and docs/estimator.md, "Stopping", have the
+cause and the evidence). As the last resort against any other hang, the cleanup runs
+under ``faulthandler.dump_traceback_later(..., exit=True)``, which fires without the
+GIL: after ``CLEANUP_TIMEOUT_S`` it writes every thread's stack to standard error and
+exits with code 1.
 
 ``SIGUSR1`` writes every thread's Python stack to standard error (``faulthandler``): a
 node that ignores SIGINT and SIGTERM gets it before SIGKILL
@@ -40,6 +43,7 @@ import gc
 import signal
 import sys
 
+from lateral_line_estimator.nodes.dds_teardown import detach_discovery, DETACH_TIMEOUT_S
 import rclpy
 
 #: Seconds the cleanup (destroy the node, shut rclpy down) may take before the process
@@ -90,6 +94,9 @@ def run_node(name, node_factory, args=None, errors=(ValueError,), report=None,
         faulthandler.dump_traceback_later(CLEANUP_TIMEOUT_S, exit=True)
         try:
             if node is not None:
+                if detach_discovery(node) == 'timed out':
+                    node.get_logger().warning('a DDS discovery callback did not end in '
+                                              f'{DETACH_TIMEOUT_S} s; destroying anyway')
                 node.destroy_node()
             rclpy.try_shutdown()
         finally:

@@ -165,6 +165,17 @@ def stop_children(children, grace_s=STOP_GRACE_S):
     return {child.name: child.process.returncode for child in children}
 
 
+def start_stop_plan(cycles):
+    """
+    Return (signal, lose the port first) of each start-stop cycle.
+
+    SIGINT and SIGTERM alternate and every third cycle loses its port first, so six
+    cycles hold every combination.
+    """
+    return [(signal.SIGINT if index % 2 == 0 else signal.SIGTERM, index % 3 == 2)
+            for index in range(cycles)]
+
+
 def signal_and_time(children, signum, timeout_s=EXIT_TIMEOUT_S):
     """
     Send ``signum`` to the children's process groups at once; return how each exited.
@@ -281,7 +292,7 @@ class FollowerStack:
         """
         try:
             self.start_nodes()
-            self.start_board(board_options)
+            self.start_board(board_options, wait_s=startup_s)
             deadline = time.monotonic() + startup_s
             while not estimates_flowing():
                 if self.failed() or time.monotonic() > deadline:
