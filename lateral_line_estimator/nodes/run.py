@@ -70,8 +70,10 @@ def run_node(name, node_factory, args=None, errors=(ValueError,), report=None,
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     # Before rclpy.init, which keeps the C handler it finds and calls it on SIGINT; it
-    # stays for the rest of the process, which ends with this function.
-    signal.signal(signal.SIGINT, _stop_requested)
+    # stays for the rest of the process, which ends with this function. A SIGINT the
+    # parent chose to ignore stays ignored.
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _stop_requested)
     rclpy.init(args=args)
     context = rclpy.get_default_context()
     node = None
