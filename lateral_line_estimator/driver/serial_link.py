@@ -153,10 +153,11 @@ class SerialLink:
         """
         Stop the reader thread and close the port; return True if the thread has ended.
 
-        Waits up to ``timeout_s`` for a callback in progress and then for the thread.
+        Waits up to ``timeout_s`` in all for a callback in progress and for the thread.
         Afterwards no callback starts, even from a thread that did not end in time (it
         stays a daemon that ends with the process).
         """
+        deadline = time.monotonic() + timeout_s
         self._stop.set()
         taken = self._callback_lock.acquire(timeout=timeout_s)
         self._closed = True
@@ -164,7 +165,7 @@ class SerialLink:
             self._callback_lock.release()
         ended = True
         if self._thread is not None:
-            self._thread.join(timeout_s)
+            self._thread.join(max(deadline - time.monotonic(), 0.0))
             ended = not self._thread.is_alive()
             self._thread = None
         if ended:
