@@ -87,11 +87,12 @@ class RosGraph:
         rclpy.init(context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
+        self._spinning = True
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self):
-        while self.context.ok():
+        while self._spinning and self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
             except Exception:  # noqa: B902 - the context went down while spinning
@@ -113,11 +114,14 @@ class RosGraph:
                                          parameter_overrides=overrides))
 
     def close(self):
+        # Stop spinning first: a callback still running while its node is destroyed would
+        # use the node's dead handles.
+        self._spinning = False
+        self._thread.join(timeout=5)
         for node in self.nodes:
             self.executor.remove_node(node)
             node.destroy_node()
         rclpy.shutdown(context=self.context)
-        self._thread.join(timeout=5)
 
 
 def wait_for(condition, timeout_s=10.0):
