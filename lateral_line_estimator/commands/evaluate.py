@@ -18,9 +18,8 @@ from lateral_line_estimator.estimation.settings import read_params_file
 from lateral_line_estimator.layout import STATE_SPECS, STATES
 from lateral_line_estimator.offline.bag_evaluation import (evaluate_bag, json_safe,
                                                            tare_frames_with_flow)
-from lateral_line_estimator.offline.datasets import read_dataset
 from lateral_line_estimator.offline.metrics import evaluate_model
-from lateral_line_estimator.offline.samples import check_same_pretreatment
+from lateral_line_estimator.offline.samples import bundle_datasets
 from lateral_line_estimator.paths import default_params_file
 
 
@@ -61,26 +60,9 @@ def _add_bag_options(parser):
 
 def evaluate_directory(bundle, data_dir):
     """Return ``{state: metrics + 'file'}`` of every model with data in ``data_dir``."""
-    data_dir = Path(data_dir)
-    joint = data_dir / 'joint.csv'
-    cache = {}
-    results = {}
-    for state, model in bundle.models.items():
-        path = data_dir / f'{state}.csv'
-        if not path.exists():
-            path = joint
-        if not path.exists():
-            continue
-        if path not in cache:
-            cache[path] = read_dataset(path)
-            check_same_pretreatment(bundle.pretreatment, cache[path].metadata, path)
-        dataset = cache[path]
-        results[state] = {**evaluate_model(model, dataset, bundle.pretreatment.rate_hz),
-                          'file': path.name}
-    if not results:
-        raise ValueError(f'{data_dir}: no <state>.csv or joint.csv for the states '
-                         f'{list(bundle.models)}')
-    return results
+    return {state: {**evaluate_model(model, dataset, bundle.pretreatment.rate_hz),
+                    'file': dataset.path.name}
+            for state, (model, dataset) in bundle_datasets(bundle, data_dir).items()}
 
 
 def _print_table(results, out):

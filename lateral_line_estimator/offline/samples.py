@@ -11,7 +11,7 @@ from pathlib import Path
 from lateral_line_estimator.estimation.features import features_from_recording
 from lateral_line_estimator.estimation.pretreatment import PretreatmentSettings, SmoothingSettings
 from lateral_line_estimator.layout import STATES
-from lateral_line_estimator.offline.datasets import METADATA_FILE
+from lateral_line_estimator.offline.datasets import METADATA_FILE, read_dataset
 import numpy as np
 
 
@@ -129,3 +129,29 @@ def check_same_pretreatment(bundle_settings, dataset_metadata, where):
                          f'smoothing {formed.smoothing.to_dict()}, the bundle expects '
                          f'{bundle_settings.rate_hz} Hz with '
                          f'{bundle_settings.smoothing.to_dict()}')
+
+
+def bundle_datasets(bundle, data_dir):
+    """
+    Return ``{state: (model, dataset)}`` for every model of ``bundle`` with data in ``data_dir``.
+
+    A state's data are ``DATA/<state>.csv`` or, where that is missing, ``DATA/joint.csv``
+    (each file read once); every file must be pretreated as the bundle expects
+    (:func:`check_same_pretreatment`). No data for any state is a ``ValueError``.
+    """
+    data_dir = Path(data_dir)
+    cache, found = {}, {}
+    for state, model in bundle.models.items():
+        path = data_dir / f'{state}.csv'
+        if not path.exists():
+            path = data_dir / 'joint.csv'
+        if not path.exists():
+            continue
+        if path not in cache:
+            cache[path] = read_dataset(path)
+            check_same_pretreatment(bundle.pretreatment, cache[path].metadata, path)
+        found[state] = (model, cache[path])
+    if not found:
+        raise ValueError(f'{data_dir}: no <state>.csv or joint.csv for the states '
+                         f'{list(bundle.models)}')
+    return found

@@ -27,10 +27,12 @@ _SCALE_FACTORS = 10.0 ** np.linspace(-0.5, 0.5, 61)
 _FLOOR_FRACTIONS = np.linspace(0.0, 1.0, 21)
 #: Held-out rows used at most (every k-th): enough for shares to 0.01, fast.
 _MAX_ROWS = 50_000
-#: How the fit is described in the manifest.
-METHOD = ('std = sqrt((std_scale * tree_std)^2 + std_floor^2), fitted on the grouped '
-          'cross-validation out-of-fold predictions: the pair whose shares of errors within '
-          'one and two stds lie nearest 68.3 % and 95.4 % (misses in units of 0.1 and 0.04)')
+#: How the fit is described in the manifest (``{fitted_on}``: what it was fitted on).
+METHOD = ('std = sqrt((std_scale * tree_std)^2 + std_floor^2), fitted on {fitted_on}: the '
+          'pair whose shares of errors within one and two stds lie nearest 68.3 % and '
+          '95.4 % (misses in units of 0.1 and 0.04)')
+#: What ``train`` fits on.
+OUT_OF_FOLD = 'the grouped cross-validation out-of-fold predictions'
 
 
 def coverage(errors, std, multiple):
@@ -53,13 +55,14 @@ def _miss(errors, std):
                for k, target, tolerance in zip((1, 2), TARGET_COVERAGE, COVERAGE_TOLERANCE))
 
 
-def fit_std_calibration(errors, tree_std):
+def fit_std_calibration(errors, tree_std, fitted_on=OUT_OF_FOLD):
     """
     Return ``(StdCalibration, fit record)`` for held-out ``errors`` and tree spreads.
 
-    Both are (n,) in the state's SI unit. The record (manifest text) holds the method,
-    the rows used and the one- and two-std shares reached on them. Without rows, or
-    with errors all zero, the calibration is the raw tree spread.
+    Both are (n,) in the state's SI unit; ``fitted_on`` says where they come from. The
+    record (manifest text) holds the method, the rows used and the one- and two-std
+    shares reached on them. Without rows, or with errors all zero, the calibration is
+    the raw tree spread.
     """
     errors = np.abs(np.asarray(errors, dtype=float))
     tree_std = np.asarray(tree_std, dtype=float)
@@ -84,6 +87,6 @@ def fit_std_calibration(errors, tree_std):
                 best = (miss, scale, floor)
     calibration = StdCalibration(scale=best[1], floor=best[2])
     std = calibration.apply(tree_std)
-    return calibration, {'method': METHOD, 'rows': int(len(errors)),
+    return calibration, {'method': METHOD.format(fitted_on=fitted_on), 'rows': int(len(errors)),
                          'coverage_1std': coverage(errors, std, 1),
                          'coverage_2std': coverage(errors, std, 2)}
