@@ -41,10 +41,17 @@ _PR_SET_PDEATHSIG = 1
 _LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith('linux') else None
 
 
-def _terminate_with_parent():
-    """Run in the child before exec: SIGTERM it if its parent dies (even by SIGKILL)."""
+def _child_setup():
+    """
+    Run in the child before exec: SIGTERM it if its parent dies (even by SIGKILL).
+
+    It also takes SIGINT's default action back: a parent started as a background job
+    runs with SIGINT ignored, which its children would inherit, and then the SIGINT that
+    stops them would be lost.
+    """
     if _LIBC is not None:
         _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def console_script(name):
@@ -105,7 +112,7 @@ class ChildProcess:
         self.process = subprocess.Popen(self.command, env=environment, stdin=subprocess.DEVNULL,
                                         stdout=self._log, stderr=subprocess.STDOUT,
                                         start_new_session=True,
-                                        preexec_fn=_terminate_with_parent)
+                                        preexec_fn=_child_setup)
 
     @property
     def pid(self):

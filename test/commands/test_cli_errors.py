@@ -11,6 +11,7 @@ from lateral_line_estimator.offline.bag_recording import record_bag
 from lateral_line_estimator.offline.bagio import BagReader
 from lateral_line_estimator.sim.schedule import Schedule
 import pytest
+from support.processes import default_sigint
 
 
 def one_error_line(capsys):
@@ -84,7 +85,7 @@ def test_record_process_stops_cleanly_on_sigint(tmp_path):
     process = subprocess.Popen(
         [sys.executable, '-m', 'lateral_line_estimator.cli', 'record', '--out', str(out),
          '--state', 'alpha=0.1', '--duration', '1200'],
-        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     # tqdm redraws with carriage returns: read characters until frames are written.
     seen = ''
     while not re.search(r'\| [1-9][0-9]*/60000', seen) and process.poll() is None:

@@ -7,6 +7,7 @@ import sys
 import time
 
 import pytest
+from support.processes import default_sigint
 
 PRELUDE = '''
 import sys, rclpy
@@ -73,7 +74,8 @@ def test_a_signal_during_fast_publishing_exits_0_without_a_traceback(tmp_path, s
     with open(log_path, 'w') as log:
         probe = subprocess.Popen([sys.executable, '-c', PRELUDE
                                   + "sys.exit(run_node('probe', busy_node))\n"],
-                                 stdout=log, stderr=subprocess.STDOUT)
+                                 stdout=log, stderr=subprocess.STDOUT,
+                                 preexec_fn=default_sigint)
     try:
         deadline = time.monotonic() + 60.0
         while 'ready' not in log_path.read_text():
