@@ -20,7 +20,7 @@ from lateral_line_estimator.sim.board import board_frames
 import numpy as np
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2, PointField
-from support.driver_io import open_pty, sample_frame
+from support.driver_io import frames_with_faults, open_pty
 from support.estimator_data import RATE_HZ, simulate, TARE_SAMPLES
 from support.ros_graph import (connected, EstimateCollector, side_node, start_estimator,
                                SUBSCRIBER_QOS, wait_for)
@@ -41,10 +41,7 @@ def test_the_driver_publishes_each_frame_whole_with_the_per_sensor_stamp_and_val
     driver = graph.driver(port=path, frame_id_prefix='ll/', diagnostics_period_s=0.2)
     assert wait_for(lambda: connected(driver, collector)
                     and subscription.get_publisher_count() > 0)
-    frames = [sample_frame(seq) for seq in range(40)]
-    frames[10] = sample_frame(10, status=1 << 3)  # the board flags PL3
-    frames[20] = frames[20]._replace(pressure_pa=(130001, *frames[20].pressure_pa[1:]))
-    frames[30] = sample_frame(30, status=1 << 9)  # the board flags its IMU
+    frames = frames_with_faults()  # PL3 flagged at 10, P0 out of range at 20, IMU at 30
     for frame in frames:
         os.write(master, encode(frame))
         time.sleep(0.02)

@@ -14,7 +14,7 @@ from lateral_line_estimator.nodes.serial_driver import PARAMETERS
 import pytest
 import rclpy
 import rclpy.time
-from support.driver_io import open_pty, sample_frame
+from support.driver_io import frames_with_faults, open_pty, sample_frame
 from support.ros_graph import connected, wait_for
 import yaml
 
@@ -25,11 +25,7 @@ def test_publishes_every_frame_with_one_stamp_and_withholds_invalid_readings(gra
     driver = graph.driver(port=path, frame_id_prefix='ll/', imu_frame_id='ll/imu',
                           diagnostics_period_s=0.2)
     assert wait_for(lambda: connected(driver, collector))
-    frames = [sample_frame(seq) for seq in range(40)]
-    frames[10] = sample_frame(10, status=1 << 3)  # the board flags PL3
-    # P0 above the MS5803-01BA's 130 kPa.
-    frames[20] = frames[20]._replace(pressure_pa=(130001, *frames[20].pressure_pa[1:]))
-    frames[30] = sample_frame(30, status=1 << 9)  # the board flags its IMU
+    frames = frames_with_faults()  # PL3 flagged at 10, P0 out of range at 20, IMU at 30
     for frame in frames:
         os.write(master, encode(frame))
         time.sleep(0.02)
