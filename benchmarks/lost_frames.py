@@ -82,7 +82,7 @@ def main(argv=None):
     frames = list(enumerate(simulated_frames(recording, settings.rate_hz)))
     rng = np.random.default_rng(args.seed + 1)
     kept = [pair for pair in frames if pair[0] == 0 or rng.random() >= args.drop_rate]
-    warmup = settings.tare_samples + max(model.features.warmup_samples(settings.rate_hz)
+    warmup = settings.tare_samples + max(model.warmup_samples(settings.rate_hz)
                                          for model in bundle.models.values()) + 1
     clean, clean_values = run(bundle, frames, recording.state, warmup)
     lossy, lossy_values = run(bundle, kept, recording.state, warmup)

@@ -56,7 +56,7 @@ def calibrated_models(bundle, data_dir):
 
 def run(args):
     """Calibrate and write the bundle; return the exit code."""
-    bundle = load_bundle(args.models)
+    bundle = load_bundle(args.models, mixture=False)
     models = calibrated_models(bundle, args.data)
     write_bundle(args.out, models, bundle.pretreatment, bundle.manifest['dataset'],
                  replace=args.force)

@@ -18,7 +18,7 @@ from lateral_line_estimator.estimation.settings import read_params_file
 from lateral_line_estimator.layout import STATE_SPECS, STATES
 from lateral_line_estimator.offline.bag_evaluation import (evaluate_bag, json_safe,
                                                            tare_frames_with_flow)
-from lateral_line_estimator.offline.metrics import evaluate_model
+from lateral_line_estimator.offline.metrics import evaluate_model, FeatureCache
 from lateral_line_estimator.offline.samples import bundle_datasets
 from lateral_line_estimator.paths import default_params_file
 
@@ -60,9 +60,14 @@ def _add_bag_options(parser):
 
 def evaluate_directory(bundle, data_dir):
     """Return ``{state: metrics + 'file'}`` of every model with data in ``data_dir``."""
-    return {state: {**evaluate_model(model, dataset, bundle.pretreatment.rate_hz),
-                    'file': dataset.path.name}
-            for state, (model, dataset) in bundle_datasets(bundle, data_dir).items()}
+    rate_hz = bundle.pretreatment.rate_hz
+    caches = {}
+    results = {}
+    for state, (model, dataset) in bundle_datasets(bundle, data_dir).items():
+        cache = caches.setdefault(dataset.path, FeatureCache(dataset, rate_hz))
+        results[state] = {**evaluate_model(model, dataset, rate_hz, features_of=cache),
+                          'file': dataset.path.name}
+    return results
 
 
 def _print_table(results, out):
@@ -74,7 +79,14 @@ def _print_table(results, out):
                               for value, mae in metrics.get('mae_per_value', ()))
         print(f'{state:6} {metrics["file"]:12} {metrics["n"]:7d} {metrics["r2"]:7.3f} '
               f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3} '
-              f'{_coverage_columns(metrics)}  [{spec.report_unit}] {per_value}', file=out)
+              f'{_coverage_columns(metrics)}  [{spec.report_unit}] {per_value}'
+              f'{_expert_shares(metrics)}', file=out)
+
+
+def _expert_shares(metrics):
+    """Return, for a mixture bundle, which expert answered how many of the rows."""
+    return ''.join(f'  {name or "none"} {100 * share:.0f} %'
+                   for name, share in metrics.get('experts', {}).items())
 
 
 #: Header of the coverage columns: the shares of |error| within 1 and 2 published stds.
@@ -108,7 +120,7 @@ def _print_report(estimates, results, bundle, out):
               f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3} '
               f'{_coverage_columns(metrics)}  {excluded["lead_in"]}, {excluded["warm_up"]}, '
               f'{excluded["flagged"]}, {excluded["no_truth"]}  [{spec.report_unit}] '
-              f'{per_value}', file=out)
+              f'{per_value}{_expert_shares(metrics)}', file=out)
 
 
 def evaluate_bag_command(bundle, args):

@@ -40,7 +40,7 @@ def study_specs(args):
     with the study's random forest.
     """
     if args.models is not None:
-        bundle = load_bundle(args.models, states=args.states)
+        bundle = load_bundle(args.models, states=args.states, mixture=False)
         specs = {}
         for state in args.states:
             model = bundle.models[state]

@@ -15,6 +15,11 @@ expected ``.npz`` members are read, each member's declared shape is checked agai
 its size before it is allocated, every manifest field's type and range is checked, and
 the forests' leaves must lie in the state's training range. docs/model_bundle.md
 documents every field; training writes bundles with ``offline.bundle_writer.write_bundle``.
+
+A mixture bundle's manifest has ``experts`` (two sub-folders, each a complete bundle)
+and ``gates`` (a forest per state) in place of ``states`` (``estimation.mixture``); each
+expert is checked as above, and each gate like a state whose leaves must be shares in
+[0, 1].
 """
 
 from dataclasses import dataclass, field
@@ -29,6 +34,7 @@ import zipfile
 
 from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.estimation.forest import COUNTS, NODE_ARRAYS, PackedForest
+from lateral_line_estimator.estimation.mixture import ExpertGate, GatedModel
 from lateral_line_estimator.estimation.pretreatment import PretreatmentSettings
 from lateral_line_estimator.estimation.uncertainty import StdCalibration, UNCALIBRATED
 from lateral_line_estimator.layout import SENSORS, STATE_SPECS, STATES
@@ -92,6 +98,15 @@ class StateModel:
     uncertainty: StdCalibration = UNCALIBRATED
     uncertainty_fit: dict = field(default_factory=dict)
 
+    @property
+    def feature_specs(self):
+        """Return the feature specs this state needs (one; a mixture's state needs more)."""
+        return (self.features,)
+
+    def warmup_samples(self, rate_hz):
+        """Return the samples before this state's features exist."""
+        return self.features.warmup_samples(rate_hz)
+
     def predict(self, features):
         """Return the state (n,) in its SI unit for feature rows (n, k)."""
         return self.forest.predict(features)
@@ -104,13 +119,26 @@ class StateModel:
 
 @dataclass(frozen=True)
 class ModelBundle:
-    """A loaded, checked bundle: one pretreatment and a model per state."""
+    """
+    A loaded, checked bundle: one pretreatment and a model per state.
+
+    ``models`` maps each state to its :class:`StateModel`, or in a mixture bundle to its
+    :class:`~lateral_line_estimator.estimation.mixture.GatedModel` (the experts' models
+    and its gate); a mixture also has its two expert bundles in ``experts``
+    ({name: ModelBundle}).
+    """
 
     path: Path
     manifest: dict
     pretreatment: PretreatmentSettings
     models: dict
     simulated: bool
+    experts: dict = field(default_factory=dict)
+
+    @property
+    def is_mixture(self):
+        """Return True for a mixture bundle (two experts, a gate per state)."""
+        return bool(self.experts)
 
 
 def sha256_hex(data):
@@ -217,7 +245,6 @@ def _read_manifest(path):
     check.require(version == FORMAT_VERSION,
                   f'unknown format version {version!r}; this loader reads {FORMAT_VERSION}')
     check.get(manifest, 'simulated', bool, 'manifest')
-    check.get(manifest, 'states', dict, 'manifest')
     for key, kind in (('created_utc', str), ('software', dict), ('dataset', dict)):
         if key in manifest:
             check.get(manifest, key, kind, 'manifest')
@@ -308,25 +335,61 @@ def _load_npz(file_path, expected_sha256, budget):
     return arrays, check
 
 
-def _load_state(path, state, entry, available_sensors, manifest_check, budget):
-    where = f'states.{state}'
+def _load_forest_entry(path, entry, where, available_sensors, manifest_check, budget):
+    """
+    Return (spec, feature_min, feature_max, forest, file check) of one forest's entry.
+
+    The entry names its ``.npz`` in the bundle, its SHA-256, its feature spec (whose
+    sensors the robot must have) and its features' training range, which the file must
+    repeat; the forest must take exactly the spec's features.
+    """
     manifest_check.require(isinstance(entry, dict), f'{where} must be an object')
     file_name = manifest_check.get(entry, 'file', str, where)
     manifest_check.require(Path(file_name).name == file_name and file_name.endswith('.npz'),
                            f'{where}.file {file_name!r} must be a .npz name in the bundle')
-    unit = manifest_check.get(entry, 'unit', str, where)
-    manifest_check.require(unit == STATE_SPECS[state].unit,
-                           f'{where}.unit is {unit!r}, but {state} is in '
-                           f'{STATE_SPECS[state].unit!r}')
     try:
         spec = FeatureSpec.from_dict(manifest_check.get(entry, 'features', dict, where))
     except (TypeError, ValueError) as error:
         manifest_check.fail(f'{where}.features: {error}')
     missing = [name for name in spec.sensors if name not in available_sensors]
-    manifest_check.require(not missing, f'{state} needs sensor(s) {missing} that the robot '
+    manifest_check.require(not missing, f'{where} needs sensor(s) {missing} that the robot '
                                         f'does not have (available: {list(available_sensors)})')
     feature_min = _float_list(manifest_check, entry, 'feature_min', spec.n_features, where)
     feature_max = _float_list(manifest_check, entry, 'feature_max', spec.n_features, where)
+    arrays, check = _load_npz(path / file_name, manifest_check.get(entry, 'sha256', str, where),
+                              budget)
+    for key, expected in (('feature_min', feature_min), ('feature_max', feature_max)):
+        check.require(key in arrays, f'no array {key!r}')
+        check.require(np.array_equal(arrays[key], expected),
+                      f'{key} differs from the one in the manifest')
+    try:
+        forest = PackedForest.from_arrays(arrays, prefix=FOREST_PREFIX)
+    except (ValueError, KeyError, TypeError, IndexError) as error:
+        check.fail(f'bad forest arrays: {error}')
+    check.require(forest.n_features == spec.n_features,
+                  f'the forest takes {forest.n_features} features, the spec names '
+                  f'{spec.n_features} ({list(spec.names)})')
+    return spec, feature_min, feature_max, forest, check
+
+
+def _require_leaves_within(check, forest, low, high, unit):
+    """Fail unless every leaf value of ``forest`` lies in [low, high] (``unit``)."""
+    nodes = np.arange(forest.n_nodes)
+    leaves = forest.value[(forest.left == nodes) & (forest.right == nodes)]
+    slack = 1e-9 * max(1.0, high - low)
+    outside = (leaves < low - slack) | (leaves > high + slack)
+    check.require(not outside.any(),
+                  f'{int(outside.sum())} leaf value(s) outside the state range '
+                  f'[{low}, {high}] {unit}, e.g. {leaves[outside][:1].tolist()}')
+
+
+def _load_state(path, state, entry, available_sensors, manifest_check, budget):
+    where = f'states.{state}'
+    manifest_check.require(isinstance(entry, dict), f'{where} must be an object')
+    unit = manifest_check.get(entry, 'unit', str, where)
+    manifest_check.require(unit == STATE_SPECS[state].unit,
+                           f'{where}.unit is {unit!r}, but {state} is in '
+                           f'{STATE_SPECS[state].unit!r}')
     state_min = manifest_check.get(entry, 'state_min', (int, float), where)
     state_max = manifest_check.get(entry, 'state_max', (int, float), where)
     low, high = PLAUSIBLE_STATE_RANGE[unit]
@@ -351,28 +414,10 @@ def _load_state(path, state, entry, available_sensors, manifest_check, budget):
         manifest_check.require(uncertainty.floor <= span and uncertainty.scale <= 1e6,
                                f'{where}.uncertainty: std_floor {uncertainty.floor} {unit} or '
                                f'std_scale {uncertainty.scale} is implausibly large')
-    arrays, check = _load_npz(path / file_name, manifest_check.get(entry, 'sha256', str, where),
-                              budget)
-    for key, expected in (('feature_min', feature_min), ('feature_max', feature_max)):
-        check.require(key in arrays, f'no array {key!r}')
-        check.require(np.array_equal(arrays[key], expected),
-                      f'{key} differs from the one in the manifest')
-    try:
-        forest = PackedForest.from_arrays(arrays, prefix=FOREST_PREFIX)
-    except (ValueError, KeyError, TypeError, IndexError) as error:
-        check.fail(f'bad forest arrays: {error}')
-    check.require(forest.n_features == spec.n_features,
-                  f'the forest takes {forest.n_features} features, the spec names '
-                  f'{spec.n_features} ({list(spec.names)})')
+    spec, feature_min, feature_max, forest, check = _load_forest_entry(
+        path, entry, where, available_sensors, manifest_check, budget)
     # A leaf is a mean of training targets: outside their range it is no estimate.
-    nodes = np.arange(forest.n_nodes)
-    leaves = forest.value[(forest.left == nodes) & (forest.right == nodes)]
-    slack = 1e-9 * max(1.0, state_max - state_min)
-    outside = (leaves < state_min - slack) | (leaves > state_max + slack)
-    check.require(not outside.any(),
-                  f'{int(outside.sum())} leaf value(s) outside the state range '
-                  f'[{state_min}, {state_max}] {unit}, e.g. '
-                  f'{leaves[outside][:1].tolist()}')
+    _require_leaves_within(check, forest, state_min, state_max, unit)
     return StateModel(
         state=state, unit=unit, features=spec, forest=forest, feature_min=feature_min,
         feature_max=feature_max, state_min=float(state_min), state_max=float(state_max),
@@ -382,16 +427,93 @@ def _load_state(path, state, entry, available_sensors, manifest_check, budget):
         uncertainty_fit=uncertainty_fit)
 
 
-def load_bundle(path, states=None, available_sensors=SENSORS):
+def _load_gate(path, state, entry, expert_names, available_sensors, manifest_check, budget):
+    where = f'gates.{state}'
+    manifest_check.require(isinstance(entry, dict), f'{where} must be an object')
+    order = manifest_check.get(entry, 'experts', list, where)
+    manifest_check.require(sorted(order) == sorted(expert_names) and len(order) == 2,
+                           f'{where}.experts must name the two experts {sorted(expert_names)} '
+                           f'(the one at gate value 1 first), got {order}')
+    threshold = manifest_check.get(entry, 'threshold', (int, float), where)
+    manifest_check.require(0 < threshold < 1, f'{where}.threshold {threshold} must lie in (0, 1)')
+    fallback = manifest_check.get(entry, 'fallback', str, where)
+    manifest_check.require(fallback in order, f'{where}.fallback {fallback!r} is not an expert')
+    for key in ('metrics', 'dataset', 'hyperparameters'):
+        if key in entry:
+            manifest_check.get(entry, key, dict, where)
+    spec, feature_min, feature_max, forest, check = _load_forest_entry(
+        path, entry, where, available_sensors, manifest_check, budget)
+    _require_leaves_within(check, forest, 0.0, 1.0, '(a share)')
+    return ExpertGate(features=spec, forest=forest, feature_min=feature_min,
+                      feature_max=feature_max, experts=tuple(order), fallback=fallback,
+                      threshold=float(threshold), metrics=entry.get('metrics', {}),
+                      dataset=entry.get('dataset', {}),
+                      hyperparameters=entry.get('hyperparameters', {}))
+
+
+def _load_mixture(path, manifest, pretreatment, check, states, available_sensors):
+    """Load a mixture bundle: its two expert bundles (sub-folders) and a gate per state."""
+    entries = check.get(manifest, 'experts', dict, 'manifest')
+    check.require(len(entries) == 2, f'a mixture has exactly two experts, this one names '
+                                     f'{sorted(entries)}')
+    experts = {}
+    for name, entry in entries.items():
+        where = f'experts.{name}'
+        directory = check.get(entry, 'directory', str, where)
+        check.require(Path(directory).name == directory and directory not in ('', '.', '..'),
+                      f'{where}.directory {directory!r} must be a folder name in the bundle')
+        expert = load_bundle(path / directory, states, available_sensors, mixture=False)
+        check.require(expert.pretreatment == pretreatment,
+                      f'{where}: its pretreatment {expert.pretreatment.to_dict()} differs from '
+                      "the mixture's; the estimator runs one pretreatment for both")
+        experts[name] = expert
+    first, second = experts.values()
+    check.require(tuple(first.models) == tuple(second.models),
+                  f'the experts estimate different states: {list(first.models)} and '
+                  f'{list(second.models)}')
+    check.require(manifest['simulated'] == any(e.simulated for e in experts.values()),
+                  'simulated must be true exactly when an expert was trained on simulated data')
+    entries = check.get(manifest, 'gates', dict, 'manifest')
+    missing = [state for state in first.models if state not in entries]
+    check.require(not missing, f'no gate for state(s) {missing}')
+    budget, loaded, gates = [MAX_BUNDLE_ARRAY_BYTES], {}, {}
+    for state in first.models:
+        # States whose entries are the same share one gate (one file, one forest).
+        key = json.dumps({k: v for k, v in entries[state].items() if k != 'description'}
+                         if isinstance(entries[state], dict) else None, sort_keys=True)
+        if key not in loaded:
+            loaded[key] = _load_gate(path, state, entries[state], tuple(experts),
+                                     tuple(available_sensors), check, budget)
+        gates[state] = loaded[key]
+    models = {state: GatedModel(state=state, unit=model.unit,
+                                experts={name: e.models[state] for name, e in experts.items()},
+                                gate=gates[state])
+              for state, model in first.models.items()}
+    return ModelBundle(path=path, manifest=manifest, pretreatment=pretreatment, models=models,
+                       simulated=manifest['simulated'], experts=experts)
+
+
+def load_bundle(path, states=None, available_sensors=SENSORS, mixture=True):
     """
     Load and check the bundle in directory ``path``.
 
     ``states`` limits loading to those states (each must be in the bundle; default: all
     the bundle has); ``available_sensors`` are the sensors the robot has, and a model
-    needing another one is refused. Raises :class:`BundleError` on any problem.
+    needing another one is refused. A mixture bundle (``estimation.mixture``) gives
+    :class:`GatedModel` s in ``models`` and its experts' bundles in ``experts``; with
+    ``mixture=False`` one is refused (an expert, or what calibrates or re-sizes a
+    bundle's forests, needs a plain one). Raises
+    :class:`BundleError` on any problem.
     """
     path = Path(path)
     manifest, pretreatment, check = _read_manifest(path)
+    if 'experts' in manifest:
+        folders = [entry.get('directory') for entry in manifest['experts'].values()
+                   if isinstance(entry, dict)] if isinstance(manifest['experts'], dict) else []
+        check.require(mixture, f'is a mixture bundle (two experts and a gate); here a plain '
+                               f"bundle is needed: use one of its experts' folders {folders}")
+        return _load_mixture(path, manifest, pretreatment, check, states, available_sensors)
+    check.get(manifest, 'states', dict, 'manifest')
     entries = manifest['states']
     unknown = sorted(set(entries) - set(STATES))
     check.require(not unknown, f'unknown state(s) {unknown}; known: {list(STATES)}')

@@ -7,7 +7,9 @@ attitude, causal Gaussian smoothing) -> each state's features from its bundle
 :class:`~lateral_line_estimator.estimation.features.FeatureSpec` through ``StreamFeatures`` ->
 all states' forests in one :meth:`ForestSet.predict_one` pass -> optional aggregation of
 the last K per-sample predictions (median or mean) -> :class:`Estimate` per state with
-its flags. Units are SI throughout: Pa in, each state's unit out (m, rad, Hz).
+its flags. Units are SI throughout: Pa in, each state's unit out (m, rad, Hz). With a
+mixture bundle (``estimation.mixture``) both experts' forests and every state's gate run
+in that pass, and each state's estimate comes from the expert its gate picks.
 """
 
 from collections import deque
@@ -20,6 +22,7 @@ import statistics
 from lateral_line_estimator.estimation.features import StreamFeatures
 from lateral_line_estimator.estimation.forest import ForestSet
 from lateral_line_estimator.estimation.frame_sync import SensorFrame
+from lateral_line_estimator.estimation.mixture import GATE_PREFIX
 from lateral_line_estimator.estimation.pretreatment import accel_usable, StreamPretreatment
 from lateral_line_estimator.estimation.settings import AGGREGATIONS, DEFAULTS
 from lateral_line_estimator.layout import SENSORS, STATES
@@ -133,6 +136,26 @@ class PredictionAggregator:
         return value, math.sqrt(sum(self._variances) / count + spread)
 
 
+def _heads(bundle, states):
+    """
+    Return {name: model} of every forest the estimator evaluates, in evaluation order.
+
+    A plain bundle has one per state, named after it; a mixture one per expert and
+    state (``<expert>/<state>``) and each distinct gate once (:data:`GATE_PREFIX` + the
+    first state it serves).
+    """
+    if not bundle.is_mixture:
+        return {state: bundle.models[state] for state in states}
+    heads = {f'{expert}/{state}': model
+             for expert, expert_bundle in bundle.experts.items()
+             for state, model in expert_bundle.models.items() if state in states}
+    gates = {}
+    for state in states:
+        gates.setdefault(id(bundle.models[state].gate), (state, bundle.models[state].gate))
+    heads.update({GATE_PREFIX + state: gate for state, gate in gates.values()})
+    return heads
+
+
 def _usable_imu(accel_mps2, gyro_radps):
     """Return (accel, gyro) as arrays if the IMU sample is usable, else None."""
     if not accel_usable(accel_mps2):
@@ -202,46 +225,63 @@ class OnlineEstimator:
         self.states = tuple(state for state in STATES if state in states)
         self.aggregation = aggregation
         self.aggregation_samples = int(aggregation_samples)
-        self._models = {state: bundle.models[state] for state in self.states}
+        #: Every forest evaluated per frame: {head name: model} (:func:`_heads`).
+        self.heads = _heads(bundle, self.states)
+        names = list(self.heads)
+        # Per state, its gate and its head row in each of the gate's experts (a plain
+        # bundle: no gate, its one model).
+        self._gates = {state: getattr(bundle.models[state], 'gate', None)
+                       for state in self.states}
+        self._rows_of = {state: [names.index(f'{expert}/{state}') for expert in gate.experts]
+                         if gate else [names.index(state)]
+                         for state, gate in self._gates.items()}
+        gate_rows = {id(self.heads[name]): row for row, name in enumerate(names)
+                     if name.startswith(GATE_PREFIX)}
+        self._gate_rows = {state: gate_rows[id(gate)]
+                           for state, gate in self._gates.items() if gate}
+        #: Per state, the mixture expert whose estimate the last frame published (None: a
+        #: plain bundle, or no choice made yet).
+        self.experts = dict.fromkeys(self.states)
+        heads = list(self.heads.values())
         self._pretreatment = StreamPretreatment(settings, geometry)
-        # One feature stream for all states: equal specs are computed once, and specs
+        # One feature stream for all heads: equal specs are computed once, and specs
         # that differ only by the IMU share their pressure features, which cost far more
         # than the forests.
-        specs = list(dict.fromkeys(model.features for model in self._models.values()))
+        specs = list(dict.fromkeys(model.features for model in heads))
         self._features = StreamFeatures(specs, settings.rate_hz)
-        self._spec_of = [specs.index(model.features) for model in self._models.values()]
+        self._spec_of = [specs.index(model.features) for model in heads]
         self._aggregators = {state: PredictionAggregator(aggregation, self.aggregation_samples)
                              for state in self.states}
-        # The checks run on all states' features at once, laid end to end: one numpy
-        # call each per frame instead of several per state.
-        sizes = [model.features.n_features for model in self._models.values()]
+        # The checks run on all heads' features at once, laid end to end: one numpy
+        # call each per frame instead of several per head.
+        sizes = [model.features.n_features for model in heads]
         self._starts = np.cumsum([0] + sizes[:-1])
         self._slices = [slice(start, start + size) for start, size in zip(self._starts, sizes)]
-        #: Where each state's features sit in the vector given to the predictor.
-        self.feature_slices = dict(zip(self.states, self._slices))
+        #: Where each head's features sit in the vector given to the predictor.
+        self.feature_slices = dict(zip(names, self._slices))
         self._no_features = [np.full(size, np.nan) for size in sizes]
         low, high = [], []
-        for model in self._models.values():
+        for model in heads:
             margin = range_margin * (model.feature_max - model.feature_min)
             low.append(model.feature_min - margin)
             high.append(model.feature_max + margin)
         self._low, self._high = np.concatenate(low), np.concatenate(high)
-        self._uses_sensor = np.zeros((len(self.states), len(SENSORS)), dtype=bool)
-        for row, model in enumerate(self._models.values()):
+        self._uses_sensor = np.zeros((len(heads), len(SENSORS)), dtype=bool)
+        for row, model in enumerate(heads):
             self._uses_sensor[row, list(model.features.sensor_indices)] = True
-        # Without the IMU the attitude correction is off, which every state's HPVs
-        # need when it is on; otherwise only states with IMU features need it.
+        # Without the IMU the attitude correction is off, which every head's HPVs
+        # need when it is on; otherwise only heads with IMU features need it.
         self._needs_imu = np.array([settings.hydrostatic_compensation or model.features.uses_imu
-                                    for model in self._models.values()])
-        #: The predictor: every state's features laid end to end in :attr:`states` order
-        #: (:attr:`feature_slices`; NaN where a state has none, its output then ignored)
-        #: -> (means, stds) per state, as :meth:`ForestSet.predict_vector`. The bench
+                                    for model in heads])
+        #: The predictor: every head's features laid end to end in :attr:`heads` order
+        #: (:attr:`feature_slices`; NaN where a head has none, its output then ignored)
+        #: -> (means, stds) per head, as :meth:`ForestSet.predict_vector`. The bench
         #: replaces it with scikit-learn's.
         self.predict = ForestSet(
-            {state: model.forest for state, model in self._models.items()}).predict_vector
-        # Per state, the calibration from tree spread to published std (bundle's manifest).
-        self._std_scale = np.array([model.uncertainty.scale for model in self._models.values()])
-        self._std_floor = np.array([model.uncertainty.floor for model in self._models.values()])
+            {name: model.forest for name, model in self.heads.items()}).predict_vector
+        # Per head, the calibration from tree spread to published std (bundle's manifest).
+        self._std_scale = np.array([model.uncertainty.scale for model in heads])
+        self._std_floor = np.array([model.uncertainty.floor for model in heads])
         self.max_gap_ns = int(max_gap_s * 1e9)
         #: Stream gaps longer than ``max_gap_s`` seen so far.
         self.gaps = 0
@@ -251,7 +291,7 @@ class OnlineEstimator:
         smoothing_samples = settings.smoothing.window_samples(settings.rate_hz)
         self._window_samples = np.array([
             max(model.features.window_samples(settings.rate_hz), smoothing_samples)
-            for model in self._models.values()])
+            for model in heads])
         self._allowed_filled = np.floor(max_filled_fraction * self._window_samples)
         self._filled = deque(maxlen=int(self._window_samples.max()))
         self._last_raw = None
@@ -261,8 +301,8 @@ class OnlineEstimator:
         self.filled_samples = 0
         #: IMU samples withheld as not usable (their place held by the last usable one).
         self.imu_withheld = 0
-        #: The features (k,) each state was given in the last update (NaN when none).
-        self.last_features = dict(zip(self.states, self._no_features))
+        #: The features (k,) each head was given in the last update (NaN when none).
+        self.last_features = dict(zip(self.heads, self._no_features))
         if tare_at_start:
             self.request_tare()
 
@@ -319,7 +359,7 @@ class OnlineEstimator:
         computed, imu = self._step(frame.pressure_pa, frame.accel_mps2, frame.gyro_radps,
                                    lost=False)
         if computed is None:
-            self.last_features = dict(zip(self.states, self._no_features))
+            self.last_features = dict(zip(self.heads, self._no_features))
             flag = EstimateFlag.TARING if taring else EstimateFlag.NOT_TARED
             return EstimateSet(frame.stamp_ns, dict.fromkeys(
                 self.states, Estimate(math.nan, math.nan, flag)))
@@ -375,7 +415,7 @@ class OnlineEstimator:
         return (None if hpv is None else self._features.push(hpv, imu)), imu
 
     def _too_many_filled(self):
-        """Return per state whether its window holds more filled samples than allowed."""
+        """Return per head whether its window holds more filled samples than allowed."""
         codes = np.array(self._filled)[::-1]
         ends = np.minimum(self._window_samples, len(codes)) - 1
         lost = np.cumsum(codes == _LOST)[ends]
@@ -397,24 +437,46 @@ class OnlineEstimator:
         with np.errstate(invalid='ignore'):
             inside = np.logical_and.reduceat((joined >= self._low) & (joined <= self._high),
                                              self._starts)
-        self.last_features = {state: joined[where]
-                              for state, where in zip(self.states, self._slices)}
-        # One pass over every state's trees; non-finite features give NaN, unused.
+        self.last_features = {name: joined[where]
+                              for name, where in zip(self.heads, self._slices)}
+        # One pass over every head's trees; non-finite features give NaN, unused.
         means, tree_stds = self.predict(joined)
         stds = np.sqrt(np.square(self._std_scale * tree_stds) + np.square(self._std_floor))
+        flags = np.where([vector is None for vector in vectors], EstimateFlag.WARMING_UP.value,
+                         np.where(missing, EstimateFlag.SENSOR_MISSING.value,
+                                  np.where(lost, EstimateFlag.LOST_FRAMES.value,
+                                           np.where(inside, 0, EstimateFlag.OUT_OF_RANGE.value))))
         estimates = {}
-        for row, state in enumerate(self.states):
-            if vectors[row] is None:
-                estimates[state] = Estimate(math.nan, math.nan, EstimateFlag.WARMING_UP)
-            elif missing[row]:
+        for state in self.states:
+            expert, gate_flag = self._choose_expert(state, means, flags)
+            row = self._rows_of[state][expert]
+            flag = gate_flag if gate_flag else EstimateFlag(int(flags[row]))
+            if flag & (EstimateFlag.SENSOR_MISSING | EstimateFlag.LOST_FRAMES):
                 self._aggregators[state].clear()
-                estimates[state] = Estimate(math.nan, math.nan, EstimateFlag.SENSOR_MISSING)
-            elif lost[row]:
-                self._aggregators[state].clear()
-                estimates[state] = Estimate(math.nan, math.nan, EstimateFlag.LOST_FRAMES)
-            else:
-                value, spread = self._aggregators[state].push(float(means[row]),
-                                                              float(stds[row]))
-                flag = EstimateFlag.NONE if inside[row] else EstimateFlag.OUT_OF_RANGE
-                estimates[state] = Estimate(value, spread, flag)
+            if flag & ~EstimateFlag.OUT_OF_RANGE:
+                estimates[state] = Estimate(math.nan, math.nan, flag)
+                continue
+            value, spread = self._aggregators[state].push(float(means[row]), float(stds[row]))
+            estimates[state] = Estimate(value, spread, flag)
         return estimates
+
+    def _choose_expert(self, state, means, flags):
+        """
+        Return (expert index, flag the gate forces on the state or NONE) for a frame.
+
+        A plain bundle has one expert. A mixture's gate picks one; while the gate warms
+        up or its window holds too many filled samples the state waits with it, and
+        when a sensor it reads is missing its fallback expert answers.
+        """
+        gate = self._gates[state]
+        if gate is None:
+            return 0, EstimateFlag.NONE
+        row = self._gate_rows[state]
+        flag = EstimateFlag(int(flags[row]))
+        if flag & (EstimateFlag.WARMING_UP | EstimateFlag.LOST_FRAMES):
+            self.experts[state] = None
+            return 0, flag
+        value = math.nan if flag & EstimateFlag.SENSOR_MISSING else means[row]
+        chosen = int(gate.choose(value))
+        self.experts[state] = gate.experts[chosen]
+        return chosen, EstimateFlag.NONE

@@ -47,7 +47,8 @@ class BagEstimates:
     ``flow_on`` (n,) bool, or both None for a bag without ground truth (rows without a
     truth message hold NaN and False); ``sync_counts`` the synchroniser's counts;
     ``settle_frames`` {state: frames after the flow starts whose windows still reach
-    into still water}.
+    into still water}; ``experts`` {state: (n,) str}, with a mixture bundle the expert
+    that answered each frame ('' where none did), else None.
     """
 
     bag: str
@@ -60,6 +61,7 @@ class BagEstimates:
     flow_on: np.ndarray
     sync_counts: object
     settle_frames: dict
+    experts: dict = None
 
     @property
     def time_s(self):
@@ -83,10 +85,12 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
     """
     estimator = OnlineEstimator(bundle, **settings.estimator_options())
     sync = FrameSynchronizer(**settings.sync_options())
-    results, truth, flow_on = [], {}, {}
+    results, truth, flow_on, experts = [], {}, {}, []
 
     def consume(ready):
-        results.extend(estimator.update(frame) for frame in ready)
+        for frame in ready:
+            results.append(estimator.update(frame))
+            experts.append([estimator.experts[state] or '' for state in estimator.states])
 
     with BagReader(bag_path, namespace) as bag:
         resolved_namespace = bag.namespace
@@ -118,8 +122,10 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
         flags={s: np.array([r.estimates[s].flags.value for r in results], dtype=int)
                for s in chosen},
         truth=truth_rows, flow_on=flow_rows, sync_counts=sync.counts,
-        settle_frames={s: smoothing + bundle.models[s].features.warmup_samples(
-            estimator.settings.rate_hz) + estimator.aggregation_samples for s in chosen})
+        settle_frames={s: smoothing + bundle.models[s].warmup_samples(
+            estimator.settings.rate_hz) + estimator.aggregation_samples for s in chosen},
+        experts=None if not bundle.is_mixture else dict(zip(
+            chosen, np.array(experts, dtype=str).reshape(len(results), len(chosen)).T)))
 
 
 def _since_flow_start(flow_on):
@@ -139,7 +145,8 @@ def bag_metrics(estimates):
     Each entry holds ``mae``, ``r2``, ``n``, ``coverage_1std``, ``coverage_2std`` (the
     published stds against the errors) and ``mae_per_value`` (SI units; see
     :func:`metrics.regression_metrics`, NaN when no frame is usable) and ``excluded``:
-    the frames left out as ``lead_in``, ``warm_up``, ``flagged`` and ``no_truth``.
+    the frames left out as ``lead_in``, ``warm_up``, ``flagged`` and ``no_truth``; with a
+    mixture bundle ``experts``, the share of the usable frames each expert answered.
     """
     if not estimates.has_truth:
         raise ValueError(f'{estimates.bag}: no ground truth to compare with')
@@ -162,6 +169,10 @@ def bag_metrics(estimates):
                        'coverage_2std': math.nan, 'mae_per_value': []}
         metrics['excluded'] = {'lead_in': int(lead_in.sum()), 'warm_up': int(warm_up.sum()),
                                'flagged': int(flagged.sum()), 'no_truth': int(no_truth.sum())}
+        if estimates.experts is not None and usable.any():
+            names, counts = np.unique(estimates.experts[state][usable], return_counts=True)
+            metrics['experts'] = {str(name): float(count / usable.sum())
+                                  for name, count in zip(names, counts)}
         results[state] = metrics
     return results
 
@@ -183,6 +194,7 @@ def write_estimates_csv(path, estimates):
     Columns: ``time_s,stamp_ns``, then ``<state>,<state>_std,<state>_flags`` per state,
     then (with ground truth) ``true_<state>`` for the seven states and ``flow_on``.
     Flags are :class:`EstimateFlag` values, 0 for a valid estimate; empty cells are NaN.
+    With a mixture bundle, columns ``<state>_expert`` name the expert of each estimate.
     """
     columns = [estimates.time_s, estimates.stamp_ns]
     header = ['time_s', 'stamp_ns']
@@ -192,11 +204,20 @@ def write_estimates_csv(path, estimates):
     if estimates.has_truth:
         columns += list(estimates.truth.T) + [estimates.flow_on.astype(int)]
         header += [f'true_{state}' for state in STATES] + ['flow_on']
+    for state, experts in (estimates.experts or {}).items():
+        columns.append(experts)
+        header.append(f'{state}_expert')
     with open(path, 'w', encoding='utf-8') as stream:
         stream.write(','.join(header) + '\n')
         for row in zip(*columns):
-            stream.write(','.join('' if isinstance(v, float) and math.isnan(v) else repr(v)
-                                  for v in (x.item() for x in row)) + '\n')
+            stream.write(','.join(_cell(x.item()) for x in row) + '\n')
+
+
+def _cell(value):
+    """Return one CSV cell: NaN empty, an expert's name as it is, a number exactly."""
+    if isinstance(value, float) and math.isnan(value):
+        return ''
+    return value if isinstance(value, str) else repr(value)
 
 
 def plot_estimates(out_dir, estimates):

@@ -95,17 +95,8 @@ def write_bundle(path, models, pretreatment, dataset_info, replace=False):
     unknown = sorted(set(models) - set(STATES))
     if unknown:
         raise ValueError(f'unknown state(s) {unknown}; known: {list(STATES)}')
-    path = Path(path)
-    check_destination(path, replace)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f'.{path.name}.', suffix='.partial', dir=path.parent))
-    try:
-        manifest = _write_files(staging, models, pretreatment, dataset_info)
-        _move_into_place(staging, path)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return manifest
+    return _staged(path, replace,
+                   lambda staging: _write_files(staging, models, pretreatment, dataset_info))
 
 
 def _move_into_place(staging, path):
@@ -121,32 +112,119 @@ def _move_into_place(staging, path):
     shutil.rmtree(old)
 
 
-def _write_files(path, models, pretreatment, dataset_info):
-    states = {}
-    for state in STATES:
-        if state not in models:
-            continue
-        model = models[state]
-        arrays = model.forest.to_arrays(prefix=FOREST_PREFIX)
-        arrays['feature_min'] = np.asarray(model.feature_min, dtype=float)
-        arrays['feature_max'] = np.asarray(model.feature_max, dtype=float)
-        buffer = io.BytesIO()
-        np.savez_compressed(buffer, **arrays)
-        data = buffer.getvalue()
-        file_name = f'{state}.npz'
-        (path / file_name).write_bytes(data)
-        states[state] = _state_entry(model, file_name, sha256_hex(data))
-    manifest = {
+def _write_forest_file(path, file_name, model):
+    """Write a model's forest and feature ranges as ``path/file_name``; return its SHA-256."""
+    arrays = model.forest.to_arrays(prefix=FOREST_PREFIX)
+    arrays['feature_min'] = np.asarray(model.feature_min, dtype=float)
+    arrays['feature_max'] = np.asarray(model.feature_max, dtype=float)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    data = buffer.getvalue()
+    (path / file_name).write_bytes(data)
+    return sha256_hex(data)
+
+
+def _manifest_head(simulated, pretreatment):
+    return {
         'format': FORMAT_NAME,
         'format_version': FORMAT_VERSION,
         'created_utc': datetime.datetime.now(datetime.timezone.utc).isoformat(
             timespec='seconds'),
-        'simulated': dataset_info['simulated'],
+        'simulated': simulated,
         'software': _software_versions(),
         'pretreatment': pretreatment.to_dict(),
-        'dataset': dataset_info,
-        'states': states,
     }
+
+
+def _write_manifest(path, manifest):
     (path / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + '\n')
     write_manifest_checksum(path)
     return manifest
+
+
+def _write_files(path, models, pretreatment, dataset_info):
+    states = {}
+    for state in STATES:
+        if state in models:
+            file_name = f'{state}.npz'
+            digest = _write_forest_file(path, file_name, models[state])
+            states[state] = _state_entry(models[state], file_name, digest)
+    return _write_manifest(path, {**_manifest_head(dataset_info['simulated'], pretreatment),
+                                  'dataset': dataset_info, 'states': states})
+
+
+def _staged(path, replace, write):
+    """Run ``write(staging folder)`` and move the folder to ``path``; return its result."""
+    path = Path(path)
+    check_destination(path, replace)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f'.{path.name}.', suffix='.partial', dir=path.parent))
+    try:
+        result = write(staging)
+        _move_into_place(staging, path)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return result
+
+
+def _gate_entry(state, gate, file_name, digest):
+    spec = gate.features
+    first, second = gate.experts
+    return {
+        'file': file_name, 'sha256': digest,
+        'description': f'which expert answers for {state}: the share of training windows '
+                       f'like this one that came from the setting of {first}; >= threshold: '
+                       f'{first}, else {second}',
+        'experts': list(gate.experts), 'threshold': gate.threshold, 'fallback': gate.fallback,
+        'features': spec.to_dict(), 'feature_names': list(spec.names),
+        'feature_min': [float(v) for v in gate.feature_min],
+        'feature_max': [float(v) for v in gate.feature_max],
+        'forest': {'n_trees': int(gate.forest.n_trees), 'n_nodes': int(gate.forest.n_nodes),
+                   'max_depth': int(gate.forest.max_depth),
+                   'n_features': int(gate.forest.n_features)},
+        'hyperparameters': gate.hyperparameters, 'metrics': gate.metrics,
+        'dataset': gate.dataset}
+
+
+def write_mixture_bundle(path, experts, gates, replace=False):
+    """
+    Write a mixture bundle in ``path``: the expert bundles copied in and a gate per state.
+
+    ``experts`` is ``{name: loaded plain ModelBundle}`` (each copied whole, byte for
+    byte, into ``path/<name>``); ``gates`` ``{state: ExpertGate}``
+    (``estimation.mixture``), one for every state of the experts, whose ``experts`` order
+    they must match. A gate serving every state is written once as ``gate.npz``, else
+    each as ``gate_<state>.npz``. The experts must share one pretreatment. Returns the
+    manifest.
+    """
+    first, second = experts.values()
+    if first.pretreatment != second.pretreatment:
+        raise ValueError(f'the experts {first.path} and {second.path} have different '
+                         'pretreatments; the estimator runs one for both')
+    if set(gates) != set(first.models):
+        raise ValueError(f'gates for {sorted(gates)}, but the experts estimate '
+                         f'{list(first.models)}')
+    for state, gate in gates.items():
+        if tuple(experts) != tuple(gate.experts):
+            raise ValueError(f'experts {list(experts)} do not match the order of the {state} '
+                             f'gate, {list(gate.experts)}')
+
+    def write(staging):
+        for name, expert in experts.items():
+            shutil.copytree(expert.path, staging / name)
+        shared = len({id(gate) for gate in gates.values()}) == 1
+        entries, written = {}, {}
+        for state in first.models:
+            gate = gates[state]
+            if id(gate) not in written:
+                file_name = 'gate.npz' if shared else f'gate_{state}.npz'
+                written[id(gate)] = file_name, _write_forest_file(staging, file_name, gate)
+            entries[state] = _gate_entry(state, gate, *written[id(gate)])
+        return _write_manifest(staging, {
+            **_manifest_head(any(e.simulated for e in experts.values()), first.pretreatment),
+            'experts': {name: {'directory': name,
+                               'dataset': expert.manifest.get('dataset', {}).get('directory')}
+                        for name, expert in experts.items()},
+            'gates': entries})
+    return _staged(path, replace, write)

@@ -49,23 +49,23 @@ def _stream(bundle, seconds, state=NOMINAL, seed=0):
 
 def _warmup_frames(bundle):
     settings = bundle.pretreatment
-    return settings.tare_samples + max(model.features.warmup_samples(settings.rate_hz)
+    return settings.tare_samples + max(model.warmup_samples(settings.rate_hz)
                                        for model in bundle.models.values())
 
 
 class SklearnPredictor:
-    """The estimator's predictor through scikit-learn: ``predict`` per state, mean only."""
+    """The estimator's predictor through scikit-learn: ``predict`` per head, mean only."""
 
-    def __init__(self, bundle, feature_slices):
+    def __init__(self, heads, feature_slices):
         self.slices = dict(feature_slices)
-        self.forests = {state: to_sklearn(bundle.models[state].forest) for state in self.slices}
+        self.forests = {name: to_sklearn(heads[name].forest) for name in self.slices}
 
     def __call__(self, inputs):
-        """Return (means, stds) per state: the forest's mean for finite features, else NaN."""
+        """Return (means, stds) per head: the forest's mean for finite features, else NaN."""
         means = []
-        for state, columns in self.slices.items():
+        for name, columns in self.slices.items():
             vector = inputs[columns]
-            means.append(float(self.forests[state].predict(vector[None])[0])
+            means.append(float(self.forests[name].predict(vector[None])[0])
                          if np.isfinite(vector).all() else math.nan)
         return np.array(means), np.full(len(means), math.nan)
 
@@ -108,7 +108,7 @@ def bench(models_dir, updates=200, seed=0):
     update_ms = _time_updates(package, warmup, timed)
     rss_mb = psutil.Process().memory_info().rss / 2 ** 20
     reference = OnlineEstimator(bundle)
-    reference.predict = _Recorder(SklearnPredictor(bundle, reference.feature_slices))
+    reference.predict = _Recorder(SklearnPredictor(reference.heads, reference.feature_slices))
     sklearn_update_ms = _time_updates(reference, warmup, timed)
     ours, theirs = np.array(package_recorder.means), np.array(reference.predict.means)
     both = np.isfinite(ours) & np.isfinite(theirs)
@@ -122,8 +122,9 @@ def bench(models_dir, updates=200, seed=0):
         'load_s': load_s,
         'rss_mb': rss_mb,
     }
-    forests = [model.forest for model in bundle.models.values()]
-    description = (f'bundle {bundle.path}: {len(forests)} states ({" ".join(bundle.models)}), '
+    forests = [model.forest for model in package.heads.values()]
+    description = (f'bundle {bundle.path}: {len(bundle.models)} states '
+                   f'({" ".join(bundle.models)}), {len(forests)} forests, '
                    f'{sum(f.n_trees for f in forests)} trees, '
                    f'{sum(f.n_nodes for f in forests)} nodes'
                    f'{", trained on simulated data" if bundle.simulated else ""}; '

@@ -57,11 +57,15 @@ def regression_metrics(truth, estimate, per_value=True, std=None):
     return metrics
 
 
-def evaluate_model(model, dataset, rate_hz, state=None):
+def evaluate_model(model, dataset, rate_hz, state=None, features_of=None):
     """
-    Return :func:`regression_metrics` of one :class:`StateModel` on a dataset.
+    Return :func:`regression_metrics` of one state's model on a dataset.
 
-    The coverage figures use the model's calibrated std, as the estimator publishes it.
+    ``model`` is a :class:`StateModel` or a mixture's :class:`GatedModel`; for the
+    latter the metrics add ``experts``, the share of rows each expert answered. The
+    coverage figures use the model's calibrated std, as the estimator publishes it.
+    ``features_of(spec)`` may supply the dataset's features (a cache shared by the
+    states of one file); by default they are computed here.
 
     ``dataset`` is a study experiment file or a joint file (``datasets.read_dataset``)
     holding smoothed HPVs; features are formed recording by recording exactly as in
@@ -69,12 +73,34 @@ def evaluate_model(model, dataset, rate_hz, state=None):
     (``Dataset.swept``). A model on IMU features and a dataset without IMU columns
     is a ``ValueError`` naming the missing columns.
     """
-    if model.features.uses_imu and dataset.imu is None:
-        raise ValueError(f'{dataset.path}: the model of {state or model.state} uses IMU features '
-                         f'({model.features.label}) but the dataset has no IMU columns '
-                         f'({", ".join(IMU_COLUMNS)})')
-    features = dataset_features(dataset, model.features, rate_hz)
-    keep = np.isfinite(features).all(axis=1)
+    for spec in model.feature_specs:
+        if spec.uses_imu and dataset.imu is None:
+            raise ValueError(f'{dataset.path}: the model of {state or model.state} uses IMU '
+                             f'features ({spec.label}) but the dataset has no IMU columns '
+                             f'({", ".join(IMU_COLUMNS)})')
+    if features_of is None:
+        features_of = FeatureCache(dataset, rate_hz)
+    keep = np.logical_and.reduce([np.isfinite(features_of(spec)).all(axis=1)
+                                  for spec in model.feature_specs])
     truth = state_values(dataset, state or model.state)[keep]
-    estimate, std = model.predict_with_std(features[keep])
-    return regression_metrics(truth, estimate, per_value=dataset.swept, std=std)
+    if not hasattr(model, 'gate'):
+        estimate, std = model.predict_with_std(features_of(model.features)[keep])
+        return regression_metrics(truth, estimate, per_value=dataset.swept, std=std)
+    estimate, std, chosen = model.predict_with_std_from(lambda spec: features_of(spec)[keep])
+    metrics = regression_metrics(truth, estimate, per_value=dataset.swept, std=std)
+    metrics['experts'] = {name: float(np.mean(chosen == index))
+                          for index, name in enumerate(model.gate.experts)}
+    return metrics
+
+
+class FeatureCache:
+    """A dataset's features per spec, each computed once (:func:`dataset_features`)."""
+
+    def __init__(self, dataset, rate_hz):
+        self._dataset, self._rate_hz, self._features = dataset, rate_hz, {}
+
+    def __call__(self, spec):
+        """Return the (n, k) features of ``spec`` for every row of the dataset."""
+        if spec not in self._features:
+            self._features[spec] = dataset_features(self._dataset, spec, self._rate_hz)
+        return self._features[spec]

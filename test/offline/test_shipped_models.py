@@ -1,4 +1,9 @@
-"""The shipped bundles in models/: load, checksums match, accuracy as their manifests claim."""
+"""
+The shipped bundles in models/: load, checksums match, accuracy as their manifests claim.
+
+``models/`` is a mixture of ``models/study`` and ``models/joint`` under a gate per
+state; each expert is checked against its own manifest, the mixture against them.
+"""
 
 import hashlib
 import json
@@ -33,6 +38,12 @@ def assert_near_the_grouped_cv(bundle, report, mae_factor):
 
 @pytest.fixture(scope='module')
 def bundle():
+    """Return the study expert, the bundle trained with one state varied at a time."""
+    return load_bundle(MODELS / 'study')
+
+
+@pytest.fixture(scope='module')
+def default_bundle():
     return load_bundle(MODELS)
 
 
@@ -41,19 +52,32 @@ def joint_bundle():
     return load_bundle(MODELS / 'joint')
 
 
-def test_all_seven_states_load_and_are_labelled_simulated(bundle):
+def test_all_seven_states_load_and_are_labelled_simulated(bundle, default_bundle):
     assert tuple(bundle.models) == STATES
     assert bundle.simulated is True
     assert bundle.manifest['dataset']['pretreatment_json']['simulated'] is True
+    assert tuple(default_bundle.models) == STATES and default_bundle.simulated is True
+    for model in default_bundle.models.values():
+        assert model.gate.experts == ('study', 'joint') and model.gate.fallback == 'study'
+    assert default_bundle.pretreatment == bundle.pretreatment
+
+
+def test_the_default_gate_sends_held_out_windows_to_their_own_settings_expert(
+        default_bundle):
+    gates = {id(model.gate): model.gate for model in default_bundle.models.values()}
+    assert len(gates) == 1  # one gate serves every state
+    routed = next(iter(gates.values())).metrics['grouped_cv']['routed_to_own_expert']
+    assert routed['study'] > 0.99 and routed['joint'] > 0.99, routed
 
 
 def test_checksums_and_size_budget():
     manifests = list(MODELS.rglob('manifest.json'))
-    assert {path.parent for path in manifests} == {MODELS, MODELS / 'joint',
+    assert {path.parent for path in manifests} == {MODELS, MODELS / 'study', MODELS / 'joint',
                                                    MODELS / 'pressure_only'}
     for manifest_path in manifests:
         manifest = json.loads(manifest_path.read_text())
-        for state, entry in manifest['states'].items():
+        entries = manifest.get('states') or manifest['gates']
+        for state, entry in entries.items():
             data = (manifest_path.parent / entry['file']).read_bytes()
             assert hashlib.sha256(data).hexdigest() == entry['sha256'], (manifest_path, state)
     total = sum(path.stat().st_size for path in MODELS.rglob('*') if path.is_file())
@@ -81,9 +105,15 @@ def test_accuracy_on_fresh_simulated_data_matches_the_manifest(bundle, tmp_path,
     Fewer recordings do not test the claim: with one per value, d's R^2 over its seven
     recordings ranged from 0.76 to 0.98 between three seeds, for the same models.
     """
-    report = evaluated_on_fresh_data(MODELS, tmp_path, capsys, '--experiment', 'all',
+    report = evaluated_on_fresh_data(MODELS / 'study', tmp_path, capsys, '--experiment', 'all',
                                      '--recordings', '5', '--samples', '250')
     assert_near_the_grouped_cv(bundle, report, mae_factor=2.0)
+    # The default mixture hands the study's recordings to the study expert.
+    assert cli.main(['evaluate', '--models', str(MODELS), '--data', str(tmp_path),
+                     '--json']) == 0
+    for state, metrics in json.loads(capsys.readouterr().out).items():
+        assert metrics['experts']['study'] > 0.97, state
+        assert metrics['r2'] > report[state]['r2'] - 0.02, state
 
 
 def test_joint_bundle_is_trained_on_states_varying_together(bundle, joint_bundle):
@@ -102,9 +132,14 @@ def test_joint_bundle_accuracy_on_fresh_joint_data_matches_its_manifest(
     report = evaluated_on_fresh_data(MODELS / 'joint', tmp_path, capsys, '--experiment',
                                      'joint', '--joint-recordings', '200')
     assert_near_the_grouped_cv(joint_bundle, report, mae_factor=1.5)
-    # Where the states vary together the study bundle fails and the joint one does not.
-    assert cli.main(['evaluate', '--models', str(MODELS), '--data', str(tmp_path),
-                     '--json', '--states', 'A', 'f']) == 0
-    study_report = json.loads(capsys.readouterr().out)
+    # Where the states vary together the study bundle fails and the joint one does not;
+    # the default mixture does as well as the joint one.
+    for models, check in ((MODELS / 'study', lambda state, metrics: metrics['r2'] < 0.0),
+                          (MODELS, lambda state, metrics:
+                           metrics['r2'] > report[state]['r2'] - 0.02)):
+        assert cli.main(['evaluate', '--models', str(models), '--data', str(tmp_path),
+                         '--json', '--states', 'A', 'f']) == 0
+        for state, metrics in json.loads(capsys.readouterr().out).items():
+            assert check(state, metrics), (models, state, metrics)
     for state in ('A', 'f'):
-        assert study_report[state]['r2'] < 0.0 < 0.5 < report[state]['r2'], state
+        assert report[state]['r2'] > 0.5, state

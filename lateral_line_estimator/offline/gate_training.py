@@ -1,0 +1,187 @@
+"""
+Training a mixture bundle's gate: from which expert's setting a window of features comes.
+
+Each expert comes with recordings of its setting (a dataset directory: the study's
+seven files, one state varied at a time, or ``joint.csv``, all states at once). The
+gate is a regression forest on the setting's label, 1 for a window of the first
+expert's data and 0 for the second's, so a leaf holds the share of its training windows
+that came from the first setting; the first expert answers where that share is at
+least one half. One gate serves every state: the settings, not the states, differ.
+
+A robot's states change while it swims, so the gate also sees windows that straddle a
+change: each recording is followed by the next one of its setting (in a study file the
+recording of the same rank at each of the next :data:`GRID_STEPS` grid values, so one
+state steps; in a joint file the next recording, so every state does), and the windows
+over the join carry the setting's label. Without them a window straddling one state's
+step, which no recording holds, goes to either expert at random (on the yaw sweep bag:
+the joint expert for 1 to 3 s after most steps). Features come from the robot's own
+code (``estimation.features``); grouped cross-validation, whole recordings held out,
+measures how often a window is sent to its own setting's expert.
+
+Tried and not shipped: a gate per state trained on which expert's error of that state
+was the smaller on held-out recordings. It helped states off their nominal values in
+the study's sweeps, but on the study's own depth sweep it sent a quarter of the windows
+to the joint expert (held-out d R^2 0.66 against 0.91), since d's weak signal does not
+tell a depth step from a small joint draw; weighting the windows by the squared error
+at stake made most gates always pick the joint expert. docs/formation.md has the figures.
+"""
+
+from pathlib import Path
+
+from lateral_line_estimator.estimation.features import features_from_recording
+from lateral_line_estimator.estimation.mixture import ExpertGate
+from lateral_line_estimator.offline.datasets import read_dataset
+from lateral_line_estimator.offline.parallel import workers
+from lateral_line_estimator.offline.samples import check_same_pretreatment, recording_groups
+from lateral_line_estimator.offline.sklearn_forest import pack_sklearn
+from lateral_line_estimator.offline.training import make_forest
+import numpy as np
+from sklearn.model_selection import GroupKFold
+
+#: Of the windows straddling a join, every TRANSITION_STRIDE-th is kept (one per 0.2 s
+#: at 50 Hz): neighbouring windows are nearly the same, and a join would otherwise
+#: outweigh the steady windows of its two recordings (1 s of them with 4 s windows).
+TRANSITION_STRIDE = 10
+#: In a study file a recording is joined to those of the next GRID_STEPS grid values: a
+#: robot's steps are often larger than one grid step (the yaw sweep bag's are two).
+GRID_STEPS = 3
+
+
+def _recording_rows(dataset):
+    """Return each recording's row indices in stream order, recordings by number."""
+    groups = recording_groups(dataset)
+    sample = np.asarray(dataset.sample)
+    rows = [np.flatnonzero(groups == group) for group in np.unique(groups)]
+    rows = [r[np.argsort(sample[r], kind='stable')] for r in rows]
+    recording = np.asarray(dataset.recording)
+    rows.sort(key=lambda r: recording[r[0]])
+    return rows
+
+
+def _joins(dataset, rows):
+    """Return (rows before, rows after) of every join of two recordings of one protocol."""
+    if not dataset.swept:
+        return list(zip(rows, rows[1:]))
+    # The k-th recording of a value and the k-th of each of the next GRID_STEPS values.
+    values = np.asarray(dataset.values, dtype=float)
+    chains = {}
+    for r in rows:
+        chains.setdefault(values[r[0]], []).append(r)
+    grid = sorted(chains)
+    return [(chains[low][k], chains[high][k])
+            for i, low in enumerate(grid) for high in grid[i + 1:i + 1 + GRID_STEPS]
+            for k in range(min(len(chains[low]), len(chains[high])))]
+
+
+def _streams(dataset, window):
+    """
+    Yield (rows, kept) per stream of a file: a recording, or two joined.
+
+    ``rows`` indexes the file in stream order; ``kept`` selects the stream positions
+    that become gate windows: all of a recording; of a join, every
+    :data:`TRANSITION_STRIDE`-th of those whose ``window`` samples reach back over it.
+    """
+    rows = _recording_rows(dataset)
+    for single in rows:
+        yield single, slice(None)
+    for before, after in _joins(dataset, rows):
+        yield (np.concatenate([before, after]),
+               slice(len(before), len(before) + window - 1, TRANSITION_STRIDE))
+
+
+#: Each file's streams are split into this many tasks for the worker processes.
+CHUNKS_PER_FILE = 4
+
+
+def _chunk_rows(path, spec, pretreatment, chunk):
+    """
+    Return (features, groups, groups in the file) of one chunk of a file's streams.
+
+    The file is read in the worker, so only its path travels; every
+    :data:`CHUNKS_PER_FILE`-th stream from ``chunk`` on is taken.
+    """
+    dataset = read_dataset(path)
+    check_same_pretreatment(pretreatment, dataset.metadata, path)
+    if spec.uses_imu and dataset.imu is None:
+        raise ValueError(f'{path}: the gate uses IMU features ({spec.label}) but the file '
+                         'has no IMU columns')
+    file_groups = recording_groups(dataset)
+    features, groups = [np.empty((0, spec.n_features))], [np.empty(0, dtype=int)]
+    streams = list(_streams(dataset, spec.window_samples(pretreatment.rate_hz)))
+    for rows, kept in streams[chunk::CHUNKS_PER_FILE]:
+        imu = None if dataset.imu is None else dataset.imu[rows]
+        stream = features_from_recording(dataset.hpv[rows], imu, spec,
+                                         pretreatment.rate_hz)[kept]
+        finite = np.isfinite(stream).all(axis=1)
+        features.append(stream[finite])
+        groups.append(np.full(finite.sum(), file_groups[rows[-1]]))
+    return np.concatenate(features), np.concatenate(groups), int(file_groups.max()) + 1
+
+
+def regime_rows(data_dirs, spec, pretreatment, n_jobs=1):
+    """
+    Return the gate's rows: features (n, k), labels (n,) and recording groups (n,).
+
+    ``data_dirs`` is ``{expert: dataset directory}`` in gate order (label 1 for the
+    first); every ``*.csv`` in a directory is read and must be pretreated as
+    ``pretreatment`` says. Windows straddling a join of two recordings are included
+    (module docstring); warm-up rows are left out; groups are unique across files.
+    ``n_jobs`` worker processes share the work.
+    """
+    tasks, labels_of = [], []
+    for index, (expert, directory) in enumerate(data_dirs.items()):
+        paths = sorted(Path(directory).glob('*.csv'))
+        if not paths:
+            raise ValueError(f'{directory}: no dataset files (*.csv) for expert {expert!r}')
+        for path in paths:
+            tasks += [(_chunk_rows, (path, spec, pretreatment, chunk))
+                      for chunk in range(CHUNKS_PER_FILE)]
+            labels_of += [1.0 - index] * CHUNKS_PER_FILE
+    with workers(n_jobs) as pool:
+        chunks = pool.run(tasks, progress=True, description='gate windows', unit='chunk')
+    features, labels, groups, offset = [], [], [], 0
+    for index, ((rows, chunk_groups, file_count), label) in enumerate(zip(chunks, labels_of)):
+        features.append(rows)
+        labels.append(np.full(len(rows), label))
+        groups.append(offset + chunk_groups)
+        if index % CHUNKS_PER_FILE == CHUNKS_PER_FILE - 1:
+            offset += file_count
+    return np.concatenate(features), np.concatenate(labels), np.concatenate(groups)
+
+
+def fit_gate(data_dirs, spec, pretreatment, settings, fallback, cv_splits=3,
+             random_state=0, n_jobs=1):
+    """
+    Return the :class:`ExpertGate` trained on the experts' data (:func:`regime_rows`).
+
+    ``settings`` is the forest's ``training.ForestSettings``; ``fallback`` the expert
+    that answers where the gate's features cannot be formed. The metrics record the
+    windows per expert and, over ``cv_splits`` folds of whole recordings (0: none), the
+    share of each expert's held-out windows the gate sent to it.
+    """
+    experts = tuple(data_dirs)
+    if len(experts) != 2:
+        raise ValueError(f'a gate chooses between exactly two experts, got {list(experts)}')
+    if fallback not in experts:
+        raise ValueError(f'fallback {fallback!r} is not one of the experts {list(experts)}')
+    features, labels, groups = regime_rows(data_dirs, spec, pretreatment, n_jobs)
+    metrics = {'rows': {name: int(np.sum(labels == 1.0 - index))
+                        for index, name in enumerate(experts)}}
+    if cv_splits:
+        held_out = np.empty(len(labels))
+        for train, test in GroupKFold(cv_splits).split(features, labels, groups):
+            forest = make_forest(spec.n_features, settings, random_state, n_jobs)
+            held_out[test] = forest.fit(features[train], labels[train]).predict(features[test])
+        first = held_out >= ExpertGate.threshold
+        metrics['grouped_cv'] = {
+            'n_splits': cv_splits,
+            'routed_to_own_expert': {
+                name: float(np.mean(first[labels == 1.0 - index] == (index == 0)))
+                for index, name in enumerate(experts)}}
+    forest = make_forest(spec.n_features, settings, random_state, n_jobs).fit(features, labels)
+    return ExpertGate(features=spec, forest=pack_sklearn(forest),
+                      feature_min=features.min(axis=0), feature_max=features.max(axis=0),
+                      experts=experts, fallback=fallback, metrics=metrics,
+                      dataset={name: Path(directory).name
+                               for name, directory in data_dirs.items()},
+                      hyperparameters={**settings.to_dict(), 'random_state': random_state})
