@@ -3,7 +3,8 @@
 
 Each ``--expert NAME=BUNDLE`` is a plain bundle (``lateral-line train``); the first is
 the one at gate value 1. Each ``--data NAME=DIR`` holds recordings of that expert's
-setting (its training data, or more like them: study files, or ``joint.csv``). The
+setting (its training data, or more like them: study files, or ``joint.csv``; repeat
+it to give an expert several directories). The
 gate, an extremely randomised regression forest (``offline.gate_training``), learns
 from which setting a window of features comes, and the estimator lets that setting's
 expert answer for every state (docs/model_bundle.md, "Mixture bundles"). The experts
@@ -21,15 +22,13 @@ from lateral_line_estimator.offline.training import ForestSettings
 
 
 def _named(texts, option):
-    """Return ``{name: Path}`` from NAME=PATH values, in the order given."""
+    """Return ``{name: [Path, ...]}`` from NAME=PATH values, in the order given."""
     named = {}
     for text in texts:
         name, separator, value = text.partition('=')
         if not separator or not name or not value:
             raise ValueError(f'{option} takes NAME=PATH, got {text!r}')
-        if name in named:
-            raise ValueError(f'{option} {name!r} given twice')
-        named[name] = Path(value)
+        named.setdefault(name, []).append(Path(value))
     return named
 
 
@@ -41,7 +40,7 @@ def register(subparsers):
     parser.add_argument('--expert', action='append', required=True, metavar='NAME=BUNDLE',
                         help='an expert bundle, twice; the first is the one at gate value 1')
     parser.add_argument('--data', action='append', required=True, metavar='NAME=DIR',
-                        help="recordings of an expert's setting, once per expert")
+                        help="recordings of an expert's setting; at least once per expert")
     parser.add_argument('--out', required=True, type=Path,
                         help='mixture bundle directory to write; refused if it exists and '
                              'is not empty, unless --force')
@@ -69,11 +68,13 @@ def run(args):
     """Train the gate and write the mixture bundle; return the exit code."""
     expert_dirs = _named(args.expert, '--expert')
     data_dirs = _named(args.data, '--data')
-    if len(expert_dirs) != 2 or set(data_dirs) != set(expert_dirs):
-        raise ValueError(f'give two --expert NAME=BUNDLE and one --data NAME=DIR for each; got '
+    if (len(expert_dirs) != 2 or any(len(paths) > 1 for paths in expert_dirs.values())
+            or set(data_dirs) != set(expert_dirs)):
+        raise ValueError(f'give two --expert NAME=BUNDLE and --data NAME=DIR for each; got '
                          f'experts {list(expert_dirs)}, data {list(data_dirs)}')
     check_destination(args.out, args.force)
-    experts = {name: load_bundle(path, mixture=False) for name, path in expert_dirs.items()}
+    experts = {name: load_bundle(paths[0], mixture=False)
+               for name, paths in expert_dirs.items()}
     first = next(iter(experts.values()))
     spec = FeatureSpec(args.features, SENSORS, args.window_s)
     settings = ForestSettings(n_estimators=args.n_estimators, max_leaf_nodes=args.max_leaf_nodes,

@@ -54,6 +54,9 @@ def register(subparsers):
     parser.add_argument('--joint-recordings', type=int, default=200,
                         help='recordings of the joint file, each a random draw of all seven '
                              'states inside their grid ranges (default 200)')
+    parser.add_argument('--joint-states', type=int, default=len(STATES), metavar='K',
+                        help='states each joint recording draws (chosen at random per '
+                             'recording; the others nominal); default all seven')
     parser.add_argument('--joint-with-study', action='store_true',
                         help="add the study experiments' recordings (--recordings per grid "
                              'value, the other states nominal) to the joint file, all seven '
@@ -114,7 +117,8 @@ def run(args):
     if args.experiment == JOINT_EXPERIMENT:
         if args.joint_recordings < 1:
             raise ValueError(f'--joint-recordings must be at least 1, got {args.joint_recordings}')
-        plan = {JOINT_EXPERIMENT: joint_jobs(args.joint_recordings, protocol)
+        plan = {JOINT_EXPERIMENT: joint_jobs(args.joint_recordings, protocol,
+                                             args.joint_states)
                 + (study_as_joint_jobs(protocol) if args.joint_with_study else [])}
     elif args.joint_with_study:
         raise ValueError('--joint-with-study adds to the joint file: use it with '
@@ -140,6 +144,7 @@ def run(args):
                            'recordings': len(jobs)}
             if name == JOINT_EXPERIMENT:
                 files[name]['study_recordings'] = len(jobs) - args.joint_recordings
+                files[name]['drawn_states'] = args.joint_states
             tqdm.write(f'{path}: {len(table.sample)} rows, {len(jobs)} recordings')
     metadata['experiments'].update(files)
     write_metadata(args.out, metadata)

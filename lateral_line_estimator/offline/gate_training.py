@@ -122,17 +122,18 @@ def regime_rows(data_dirs, spec, pretreatment, n_jobs=1):
     """
     Return the gate's rows: features (n, k), labels (n,) and recording groups (n,).
 
-    ``data_dirs`` is ``{expert: dataset directory}`` in gate order (label 1 for the
-    first); every ``*.csv`` in a directory is read and must be pretreated as
+    ``data_dirs`` is ``{expert: [dataset directories]}`` in gate order (label 1 for the
+    first); every ``*.csv`` in each directory is read and must be pretreated as
     ``pretreatment`` says. Windows straddling a join of two recordings are included
     (module docstring); warm-up rows are left out; groups are unique across files.
     ``n_jobs`` worker processes share the work.
     """
     tasks, labels_of = [], []
-    for index, (expert, directory) in enumerate(data_dirs.items()):
-        paths = sorted(Path(directory).glob('*.csv'))
+    for index, (expert, directories) in enumerate(data_dirs.items()):
+        paths = sorted(path for directory in directories
+                       for path in Path(directory).glob('*.csv'))
         if not paths:
-            raise ValueError(f'{directory}: no dataset files (*.csv) for expert {expert!r}')
+            raise ValueError(f'{directories}: no dataset files (*.csv) for expert {expert!r}')
         for path in paths:
             tasks += [(_chunk_rows, (path, spec, pretreatment, chunk))
                       for chunk in range(CHUNKS_PER_FILE)]
@@ -182,6 +183,6 @@ def fit_gate(data_dirs, spec, pretreatment, settings, fallback, cv_splits=3,
     return ExpertGate(features=spec, forest=pack_sklearn(forest),
                       feature_min=features.min(axis=0), feature_max=features.max(axis=0),
                       experts=experts, fallback=fallback, metrics=metrics,
-                      dataset={name: Path(directory).name
-                               for name, directory in data_dirs.items()},
+                      dataset={name: [Path(directory).name for directory in directories]
+                               for name, directories in data_dirs.items()},
                       hyperparameters={**settings.to_dict(), 'random_state': random_state})

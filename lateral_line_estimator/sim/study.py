@@ -120,13 +120,19 @@ def experiment_jobs(name, protocol):
             for r in range(protocol.recordings)]
 
 
-def joint_jobs(count, protocol):
+def joint_jobs(count, protocol, drawn_states=len(STATES)):
     """
     Return (state, seed, values) of ``count`` joint recordings.
 
     Each recording draws all seven states uniformly inside their grid ranges from its
-    own stream, so recording ``r`` is the same whatever ``count`` is.
+    own stream, so recording ``r`` is the same whatever ``count`` is. With
+    ``drawn_states`` below seven, that many of them, chosen at random per recording,
+    keep their draw and the others sit at their nominal values: the ground between the
+    study's one-at-a-time protocol and a formation where everything moves.
     """
+    if not 1 <= drawn_states <= len(STATES):
+        raise ValueError(f'the states drawn per recording (--joint-states) must be 1 to '
+                         f'{len(STATES)}, got {drawn_states}')
     jobs = []
     for r in range(count):
         seed = recording_seed(protocol.seed, 'joint', r, r)
@@ -134,6 +140,10 @@ def joint_jobs(count, protocol):
         rng = np.random.default_rng(draw_seed)
         values = np.array([rng.uniform(min(STATE_SPECS[name].grid), max(STATE_SPECS[name].grid))
                            for name in STATES])
+        if drawn_states < len(STATES):
+            nominal = np.ones(len(STATES), dtype=bool)
+            nominal[rng.choice(len(STATES), drawn_states, replace=False)] = False
+            values[nominal] = NOMINAL.as_array()[nominal]
         jobs.append((RelativeState.from_array(values), sim_seed, values))
     return jobs
 

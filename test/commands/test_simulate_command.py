@@ -3,7 +3,8 @@
 import json
 
 from lateral_line_estimator.cli import build_parser, main
-from lateral_line_estimator.layout import IMU_COLUMNS, STATE_SPECS, STATES, STUDY_COLUMNS
+from lateral_line_estimator.layout import (IMU_COLUMNS, NOMINAL, STATE_SPECS, STATES,
+                                           STUDY_COLUMNS)
 from lateral_line_estimator.offline.datasets import read_dataset
 import numpy as np
 import pytest
@@ -85,6 +86,21 @@ def test_joint_draws_every_state_inside_its_grid(tmp_path):
     assert len({tuple(rows[0]) for rows in per_recording}) == 4
 
 
+def test_joint_states_draws_that_many_states_and_keeps_the_others_nominal(tmp_path):
+    assert simulate(tmp_path / 'all', '--experiment', 'joint', '--joint-recordings', '6') == 0
+    assert simulate(tmp_path / 'two', '--experiment', 'joint', '--joint-recordings', '6',
+                    '--joint-states', '2') == 0
+    every, two = (read_dataset(tmp_path / name / 'joint.csv') for name in ('all', 'two'))
+    nominal = NOMINAL.as_array()
+    moved = ~np.isclose(two.values, nominal)
+    assert np.all(moved.sum(axis=1) == 2)
+    assert len({tuple(row) for row in moved}) > 1  # which two varies per recording
+    # The drawn states keep the values the full draw gives the same recording.
+    np.testing.assert_array_equal(two.values[moved], every.values[moved])
+    metadata = json.loads((tmp_path / 'two' / 'pretreatment.json').read_text())
+    assert metadata['experiments']['joint']['drawn_states'] == 2
+
+
 def test_joint_with_study_adds_the_study_recordings_with_all_seven_values(tmp_path):
     assert simulate(tmp_path / 'joint', '--experiment', 'joint', '--joint-recordings', '3',
                     '--recordings', '1', '--joint-with-study') == 0
@@ -133,6 +149,7 @@ def test_config_override_and_conflicting_directory(tmp_path, capsys):
 
 @pytest.mark.parametrize('options, message', [
     (['--experiment', 'joint', '--joint-recordings', '0'], 'joint-recordings'),
+    (['--experiment', 'joint', '--joint-states', '8'], 'joint-states'),
     (['--experiment', 'd', '--recordings', '0'], 'recordings'),
     (['--experiment', 'd', '--warmup-s', '0.02'], 'smoothing window'),
 ])
@@ -148,6 +165,7 @@ def test_help_explains_every_option_with_units():
     text = subparsers.choices['simulate'].format_help()
     for option in ('--experiment', '--out', '--seed', '--recordings', '--samples', '--rate-hz',
                    '--config', '--imu', '--joint-recordings', '--joint-with-study',
+                   '--joint-states',
                    '--lead-in-s', '--warmup-s'):
         assert option in text
     for unit in ('Hz', 'in s', 'm/s^2', 'rad/s'):
