@@ -20,7 +20,7 @@ import math
 import statistics
 
 from lateral_line_estimator.estimation.features import StreamFeatures
-from lateral_line_estimator.estimation.forest import ForestSet
+from lateral_line_estimator.estimation.forest import ForestGroups
 from lateral_line_estimator.estimation.frame_sync import SensorFrame
 from lateral_line_estimator.estimation.mixture import GATE_PREFIX
 from lateral_line_estimator.estimation.pretreatment import accel_usable, StreamPretreatment
@@ -273,12 +273,18 @@ class OnlineEstimator:
         # need when it is on; otherwise only heads with IMU features need it.
         self._needs_imu = np.array([settings.hydrostatic_compensation or model.features.uses_imu
                                     for model in heads])
-        #: The predictor: every head's features laid end to end in :attr:`heads` order
-        #: (:attr:`feature_slices`; NaN where a head has none, its output then ignored)
-        #: -> (means, stds) per head, as :meth:`ForestSet.predict_vector`. The bench
-        #: replaces it with scikit-learn's.
-        self.predict = ForestSet(
-            {name: model.forest for name, model in self.heads.items()}).predict_vector
+        #: The predictor: ``(inputs, needed=None) -> (means, stds)`` per head, ``inputs``
+        #: every head's features laid end to end in :attr:`heads` order
+        #: (:attr:`feature_slices`; NaN where a head has none, its output then ignored),
+        #: ``needed`` the heads to evaluate (:class:`ForestGroups`: a mixture's experts
+        #: and gates are groups, so only the chosen expert runs). The bench replaces it
+        #: with scikit-learn's.
+        group_of = {expert: index for index, expert in enumerate(bundle.experts)}
+        self.predict = ForestGroups(
+            {name: model.forest for name, model in self.heads.items()},
+            [group_of.get(name.split('/')[0], len(group_of)) for name in names])
+        self._gate_heads = None if not bundle.is_mixture else np.array(
+            [name.startswith(GATE_PREFIX) for name in names])
         # Per head, the calibration from tree spread to published std (bundle's manifest).
         self._std_scale = np.array([model.uncertainty.scale for model in heads])
         self._std_floor = np.array([model.uncertainty.floor for model in heads])
@@ -439,16 +445,26 @@ class OnlineEstimator:
                                              self._starts)
         self.last_features = {name: joined[where]
                               for name, where in zip(self.heads, self._slices)}
-        # One pass over every head's trees; non-finite features give NaN, unused.
-        means, tree_stds = self.predict(joined)
-        stds = np.sqrt(np.square(self._std_scale * tree_stds) + np.square(self._std_floor))
         flags = np.where([vector is None for vector in vectors], EstimateFlag.WARMING_UP.value,
                          np.where(missing, EstimateFlag.SENSOR_MISSING.value,
                                   np.where(lost, EstimateFlag.LOST_FRAMES.value,
                                            np.where(inside, 0, EstimateFlag.OUT_OF_RANGE.value))))
+        # Non-finite features give NaN, unused. A mixture runs its gates, then only the
+        # forests of the experts they chose.
+        if self._gate_heads is None:
+            choices = dict.fromkeys(self.states, (0, EstimateFlag.NONE))
+            means, tree_stds = self.predict(joined)
+        else:
+            gate_means, _ = self.predict(joined, self._gate_heads)
+            choices = {state: self._choose_expert(state, gate_means, flags)
+                       for state in self.states}
+            needed = np.zeros(len(self.heads), dtype=bool)
+            needed[[self._rows_of[state][expert] for state, (expert, _) in choices.items()]] = True
+            means, tree_stds = self.predict(joined, needed)
+        stds = np.sqrt(np.square(self._std_scale * tree_stds) + np.square(self._std_floor))
         estimates = {}
         for state in self.states:
-            expert, gate_flag = self._choose_expert(state, means, flags)
+            expert, gate_flag = choices[state]
             row = self._rows_of[state][expert]
             flag = gate_flag if gate_flag else EstimateFlag(int(flags[row]))
             if flag & (EstimateFlag.SENSOR_MISSING | EstimateFlag.LOST_FRAMES):

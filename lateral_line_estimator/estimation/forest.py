@@ -345,3 +345,49 @@ class ForestSet:
             inputs = np.concatenate([block.astype(np.float32) for block in blocks], axis=1)
         mean, std = self._evaluator.group_mean_std(self._evaluator.tree_values(inputs))
         return {name: (mean[:, g], std[:, g]) for g, name in enumerate(self.names)}
+
+
+class ForestGroups:
+    """
+    Named forests in groups, a group evaluated only when one of its forests is needed.
+
+    ``forests`` maps names to forests in input order, as :class:`ForestSet` takes them;
+    ``groups`` gives each forest's group, the groups consecutive (``[0, 0, 1, 1, 2]``).
+    Each group is one :class:`ForestSet` over its block of the input vector. A mixture
+    bundle's estimator asks for its gates first and then for the chosen expert alone,
+    so the other expert's trees are never walked.
+    """
+
+    def __init__(self, forests: Mapping[str, PackedForest], groups):
+        names = list(forests)
+        groups = list(groups)
+        if len(groups) != len(names) or groups != sorted(groups):
+            raise ValueError(f'groups must give each of the {len(names)} forests a group, '
+                             f'in non-decreasing order; got {groups}')
+        self.n_forests = len(names)
+        self._sets = []
+        start_forest = start_input = 0
+        for group in dict.fromkeys(groups):
+            members = [name for name, g in zip(names, groups) if g == group]
+            forest_set = ForestSet({name: forests[name] for name in members})
+            inputs = sum(forests[name].n_features for name in members)
+            self._sets.append((forest_set, slice(start_forest, start_forest + len(members)),
+                               slice(start_input, start_input + inputs)))
+            start_forest += len(members)
+            start_input += inputs
+        self.n_inputs = start_input
+
+    def __call__(self, inputs, needed=None):
+        """
+        Return (mean, std) per forest, each (n_forests,), for one input vector.
+
+        ``needed`` (n_forests,) bool selects the forests whose group is evaluated (None:
+        all); the others' entries are NaN, as are those of a forest given non-finite input.
+        """
+        if np.shape(inputs) != (self.n_inputs,):
+            raise ValueError(f'expected ({self.n_inputs},) inputs, got shape {np.shape(inputs)}')
+        mean, std = np.full(self.n_forests, np.nan), np.full(self.n_forests, np.nan)
+        for forest_set, rows, columns in self._sets:
+            if needed is None or np.any(needed[rows]):
+                mean[rows], std[rows] = forest_set.predict_vector(inputs[columns])
+        return mean, std

@@ -60,13 +60,19 @@ class SklearnPredictor:
         self.slices = dict(feature_slices)
         self.forests = {name: to_sklearn(heads[name].forest) for name in self.slices}
 
-    def __call__(self, inputs):
-        """Return (means, stds) per head: the forest's mean for finite features, else NaN."""
+    def __call__(self, inputs, needed=None):
+        """
+        Return (means, stds) per head: the forest's mean for finite features, else NaN.
+
+        ``needed`` (heads,) bool limits the heads evaluated (None: all), as the
+        estimator's own predictor does for a mixture's experts.
+        """
         means = []
-        for name, columns in self.slices.items():
+        for row, (name, columns) in enumerate(self.slices.items()):
             vector = inputs[columns]
+            wanted = needed is None or needed[row]
             means.append(float(self.forests[name].predict(vector[None])[0])
-                         if np.isfinite(vector).all() else math.nan)
+                         if wanted and np.isfinite(vector).all() else math.nan)
         return np.array(means), np.full(len(means), math.nan)
 
 
@@ -76,8 +82,8 @@ class _Recorder:
     def __init__(self, predict):
         self.predict, self.means = predict, []
 
-    def __call__(self, inputs):
-        means, stds = self.predict(inputs)
+    def __call__(self, inputs, needed=None):
+        means, stds = self.predict(inputs, needed)
         self.means.append(np.array(means))
         return means, stds
 
