@@ -6,7 +6,7 @@ import sys
 
 from hypothesis import given, settings, strategies as st
 from lateral_line_estimator.estimation import forest_eval
-from lateral_line_estimator.estimation.forest import ForestSet, PackedForest
+from lateral_line_estimator.estimation.forest import ForestGroups, ForestSet, PackedForest
 from lateral_line_estimator.layout import STATES
 from lateral_line_estimator.offline.sklearn_forest import pack_sklearn, to_sklearn
 import numpy as np
@@ -151,6 +151,23 @@ def test_from_sklearn_rejects_what_it_cannot_pack():
         pack_sklearn('forest')
     with pytest.raises(ValueError, match='not a DecisionTreeRegressor'):
         pack_sklearn([DecisionTreeRegressor().fit(X, y), 'tree'])
+
+
+def test_forest_groups_evaluate_only_the_groups_asked_for(forests):
+    packed = {name: pack_sklearn(model) for name, (model, _) in forests.items()}
+    inputs = np.concatenate([X[5] for _, X in forests.values()])
+    together = ForestSet(packed).predict_vector(inputs)
+    groups = ForestGroups(packed, [0, 0, 1, 2])
+    np.testing.assert_array_equal(groups(inputs), together)
+    # Asking for 'three' alone runs its group (with 'one') and leaves the others NaN.
+    mean, std = groups(inputs, np.array([False, True, False, False]))
+    np.testing.assert_array_equal(mean[:2], together[0][:2])
+    np.testing.assert_array_equal(std[:2], together[1][:2])
+    assert np.isnan(mean[2:]).all() and np.isnan(std[2:]).all()
+    with pytest.raises(ValueError, match='non-decreasing'):
+        ForestGroups(packed, [1, 0, 0, 0])
+    with pytest.raises(ValueError, match='inputs'):
+        groups(inputs[:-1])
 
 
 def test_shape_and_counts(forests):
