@@ -125,7 +125,7 @@ def test_the_estimator_publishes_the_chosen_experts_estimate(mixture):
     assert set(chosen[valid]) <= {'study', 'joint'}
     # Nothing is published before the gate can choose.
     assert np.flatnonzero(valid)[0] >= np.flatnonzero(np.isfinite(from_study))[0]
-    assert not chosen[:np.flatnonzero(valid)[0]].any()
+    assert set(chosen[:np.flatnonzero(valid)[0]]) <= {''}
 
 
 def test_a_sensor_only_the_gate_reads_lost_hands_the_frame_to_the_fallback_expert(mixture):
