@@ -8,8 +8,8 @@ attitude, causal Gaussian smoothing) -> each state's features from its bundle
 all states' forests in one :meth:`ForestSet.predict_one` pass -> optional aggregation of
 the last K per-sample predictions (median or mean) -> :class:`Estimate` per state with
 its flags. Units are SI throughout: Pa in, each state's unit out (m, rad, Hz). With a
-mixture bundle (``estimation.mixture``) both experts' forests and every state's gate run
-in that pass, and each state's estimate comes from the expert its gate picks.
+mixture bundle (``estimation.mixture``) the gates run first, then only the forests of
+the experts they picked, and each state's estimate comes from the expert its gate picks.
 """
 
 from collections import deque
@@ -456,7 +456,8 @@ class OnlineEstimator:
             means, tree_stds = self.predict(joined)
         else:
             gate_means, _ = self.predict(joined, self._gate_heads)
-            choices = {state: self._choose_expert(state, gate_means, flags)
+            decided = {}
+            choices = {state: self._choose_expert(state, gate_means, flags, decided)
                        for state in self.states}
             needed = np.zeros(len(self.heads), dtype=bool)
             needed[[self._rows_of[state][expert] for state, (expert, _) in choices.items()]] = True
@@ -476,23 +477,23 @@ class OnlineEstimator:
             estimates[state] = Estimate(value, spread, flag)
         return estimates
 
-    def _choose_expert(self, state, means, flags):
+    def _choose_expert(self, state, means, flags, decided):
         """
         Return (expert index, flag the gate forces on the state or NONE) for a frame.
 
-        A plain bundle has one expert. A mixture's gate picks one; while the gate warms
-        up or its window holds too many filled samples the state waits with it, and
-        when a sensor it reads is missing its fallback expert answers.
+        A mixture's gate picks one expert; while the gate warms up or its window holds
+        too many filled samples the state waits with it, and when a sensor it reads is
+        missing its fallback expert answers. ``decided`` keeps this frame's decision per
+        gate row, so a gate shared by every state decides once.
         """
-        gate = self._gates[state]
-        if gate is None:
-            return 0, EstimateFlag.NONE
-        row = self._gate_rows[state]
-        flag = EstimateFlag(int(flags[row]))
-        if flag & (EstimateFlag.WARMING_UP | EstimateFlag.LOST_FRAMES):
-            self.experts[state] = None
-            return 0, flag
-        value = math.nan if flag & EstimateFlag.SENSOR_MISSING else means[row]
-        chosen = int(gate.choose(value))
-        self.experts[state] = gate.experts[chosen]
-        return chosen, EstimateFlag.NONE
+        gate, row = self._gates[state], self._gate_rows[state]
+        if row not in decided:
+            flag = EstimateFlag(int(flags[row]))
+            if flag & (EstimateFlag.WARMING_UP | EstimateFlag.LOST_FRAMES):
+                decided[row] = (0, flag)
+            else:
+                value = math.nan if flag & EstimateFlag.SENSOR_MISSING else means[row]
+                decided[row] = (int(gate.choose(value)), EstimateFlag.NONE)
+        chosen, flag = decided[row]
+        self.experts[state] = None if flag else gate.experts[chosen]
+        return chosen, flag
