@@ -7,10 +7,13 @@ setting (its training data, or more like them: study files, or ``joint.csv``; re
 it to give an expert several directories). The
 gate, an extremely randomised regression forest (``offline.gate_training``), learns
 from which setting a window of features comes, and the estimator lets that setting's
-expert answer for every state (docs/model_bundle.md, "Mixture bundles"). The experts
-are copied whole into ``--out``.
+expert answer for every state (docs/model_bundle.md, "Mixture bundles"). ``--hold-s
+NAME=SECONDS`` keeps that expert answering until the gate has preferred the other for
+that long. The experts are copied whole into ``--out``.
 """
 
+import dataclasses
+import math
 from pathlib import Path
 
 from lateral_line_estimator.estimation.bundle import load_bundle
@@ -32,6 +35,22 @@ def _named(texts, option):
     return named
 
 
+def _hold_times(texts, experts):
+    """Return ``{expert: seconds}`` from NAME=SECONDS values naming ``experts``."""
+    hold_s = {}
+    for text in texts:
+        name, _, value = text.partition('=')
+        try:
+            seconds = float(value)
+        except ValueError:
+            seconds = math.nan
+        if name not in experts or not math.isfinite(seconds) or seconds < 0:
+            raise ValueError(f'--hold-s takes NAME=SECONDS with NAME one of {list(experts)} '
+                             f'and SECONDS >= 0, got {text!r}')
+        hold_s[name] = seconds
+    return hold_s
+
+
 def register(subparsers):
     """Add the ``mix`` subcommand."""
     parser = subparsers.add_parser(
@@ -45,6 +64,10 @@ def register(subparsers):
                         help='mixture bundle directory to write; refused if it exists and '
                              'is not empty, unless --force')
     parser.add_argument('--force', action='store_true', help='replace a non-empty --out whole')
+    parser.add_argument('--hold-s', action='append', default=[], metavar='NAME=SECONDS',
+                        help='keep expert NAME answering until the gate has preferred the '
+                             'other for SECONDS (by frame stamps); repeatable (default: '
+                             'none, every frame follows the gate)')
     parser.add_argument('--fallback', help='expert that answers when a sensor the gate reads '
                                            'is missing (default: the first)')
     parser.add_argument('--features', choices=('window', 'window+imu'), default='window+imu',
@@ -72,6 +95,7 @@ def run(args):
             or set(data_dirs) != set(expert_dirs)):
         raise ValueError(f'give two --expert NAME=BUNDLE and --data NAME=DIR for each; got '
                          f'experts {list(expert_dirs)}, data {list(data_dirs)}')
+    hold_s = _hold_times(args.hold_s, expert_dirs)
     check_destination(args.out, args.force)
     experts = {name: load_bundle(paths[0], mixture=False)
                for name, paths in expert_dirs.items()}
@@ -83,6 +107,7 @@ def run(args):
     gate = fit_gate({name: data_dirs[name] for name in experts}, spec, first.pretreatment,
                     settings, args.fallback or next(iter(experts)), cv_splits=args.cv_splits,
                     random_state=args.seed, n_jobs=args.n_jobs)
+    gate = dataclasses.replace(gate, hold_s=hold_s)
     write_mixture_bundle(args.out, experts, dict.fromkeys(first.models, gate),
                          replace=args.force)
     routed = gate.metrics.get('grouped_cv', {}).get('routed_to_own_expert', {})

@@ -438,9 +438,15 @@ def _load_gate(path, state, entry, expert_names, available_sensors, manifest_che
     manifest_check.require(0 < threshold < 1, f'{where}.threshold {threshold} must lie in (0, 1)')
     fallback = manifest_check.get(entry, 'fallback', str, where)
     manifest_check.require(fallback in order, f'{where}.fallback {fallback!r} is not an expert')
-    for key in ('metrics', 'dataset', 'hyperparameters'):
+    for key in ('metrics', 'dataset', 'hyperparameters', 'hold_s'):
         if key in entry:
             manifest_check.get(entry, key, dict, where)
+    hold_s = entry.get('hold_s', {})
+    for name, seconds in hold_s.items():
+        manifest_check.require(
+            name in order and isinstance(seconds, (int, float)) and not isinstance(seconds, bool)
+            and math.isfinite(seconds) and seconds >= 0,
+            f'{where}.hold_s must map experts to seconds >= 0, got {name!r}: {seconds!r}')
     spec, feature_min, feature_max, forest, check = _load_forest_entry(
         path, entry, where, available_sensors, manifest_check, budget)
     _require_leaves_within(check, forest, 0.0, 1.0, '(a share)')
@@ -448,7 +454,8 @@ def _load_gate(path, state, entry, expert_names, available_sensors, manifest_che
                       feature_max=feature_max, experts=tuple(order), fallback=fallback,
                       threshold=float(threshold), metrics=entry.get('metrics', {}),
                       dataset=entry.get('dataset', {}),
-                      hyperparameters=entry.get('hyperparameters', {}))
+                      hyperparameters=entry.get('hyperparameters', {}),
+                      hold_s={name: float(seconds) for name, seconds in hold_s.items()})
 
 
 def _load_mixture(path, manifest, pretreatment, check, states, available_sensors):

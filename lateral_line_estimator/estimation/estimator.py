@@ -9,7 +9,8 @@ all states' forests in one :meth:`ForestSet.predict_one` pass -> optional aggreg
 the last K per-sample predictions (median or mean) -> :class:`Estimate` per state with
 its flags. Units are SI throughout: Pa in, each state's unit out (m, rad, Hz). With a
 mixture bundle (``estimation.mixture``) the gates run first, then only the forests of
-the experts they picked, and each state's estimate comes from the expert its gate picks.
+the experts they picked, and each state's estimate comes from the expert its gate picks,
+held for the gate's hold times (``ExpertHold``; restarted with the feature windows).
 """
 
 from collections import deque
@@ -22,7 +23,7 @@ import statistics
 from lateral_line_estimator.estimation.features import StreamFeatures
 from lateral_line_estimator.estimation.forest import ForestGroups
 from lateral_line_estimator.estimation.frame_sync import SensorFrame
-from lateral_line_estimator.estimation.mixture import GATE_PREFIX
+from lateral_line_estimator.estimation.mixture import ExpertHold, GATE_PREFIX
 from lateral_line_estimator.estimation.pretreatment import accel_usable, StreamPretreatment
 from lateral_line_estimator.estimation.settings import AGGREGATIONS, DEFAULTS
 from lateral_line_estimator.layout import SENSORS, STATES
@@ -239,6 +240,10 @@ class OnlineEstimator:
                      if name.startswith(GATE_PREFIX)}
         self._gate_rows = {state: gate_rows[id(gate)]
                            for state, gate in self._gates.items() if gate}
+        # Per gate row, its choice over time (the gate's hold times).
+        self._holds = {row: ExpertHold(self.heads[names[row]].experts,
+                                       self.heads[names[row]].hold_s)
+                       for row in set(self._gate_rows.values())}
         #: Per state, the mixture expert whose estimate the last frame published (None: a
         #: plain bundle, or no choice made yet).
         self.experts = dict.fromkeys(self.states)
@@ -338,6 +343,8 @@ class OnlineEstimator:
         self._last_raw = None
         for aggregator in self._aggregators.values():
             aggregator.clear()
+        for hold in self._holds.values():
+            hold.clear()
 
     def stream_lost(self, stamp_ns):
         """
@@ -457,7 +464,8 @@ class OnlineEstimator:
         else:
             gate_means, _ = self.predict(joined, self._gate_heads)
             decided = {}
-            choices = {state: self._choose_expert(state, gate_means, flags, decided)
+            choices = {state: self._choose_expert(state, gate_means, flags, decided,
+                                                  frame.stamp_ns)
                        for state in self.states}
             needed = np.zeros(len(self.heads), dtype=bool)
             needed[[self._rows_of[state][expert] for state, (expert, _) in choices.items()]] = True
@@ -477,14 +485,15 @@ class OnlineEstimator:
             estimates[state] = Estimate(value, spread, flag)
         return estimates
 
-    def _choose_expert(self, state, means, flags, decided):
+    def _choose_expert(self, state, means, flags, decided, stamp_ns):
         """
         Return (expert index, flag the gate forces on the state or NONE) for a frame.
 
-        A mixture's gate picks one expert; while the gate warms up or its window holds
-        too many filled samples the state waits with it, and when a sensor it reads is
-        missing its fallback expert answers. ``decided`` keeps this frame's decision per
-        gate row, so a gate shared by every state decides once.
+        A mixture's gate picks one expert, through its :class:`ExpertHold`; while the
+        gate warms up or its window holds too many filled samples the state waits with
+        it, and when a sensor it reads is missing its fallback expert answers.
+        ``decided`` keeps this frame's decision per gate row, so a gate shared by every
+        state decides once.
         """
         gate, row = self._gates[state], self._gate_rows[state]
         if row not in decided:
@@ -492,8 +501,11 @@ class OnlineEstimator:
             if flag & (EstimateFlag.WARMING_UP | EstimateFlag.LOST_FRAMES):
                 decided[row] = (0, flag)
             else:
-                value = math.nan if flag & EstimateFlag.SENSOR_MISSING else means[row]
-                decided[row] = (int(gate.choose(value)), EstimateFlag.NONE)
+                if flag & EstimateFlag.SENSOR_MISSING:
+                    chosen = gate.experts.index(gate.fallback)
+                else:
+                    chosen = self._holds[row].choose(int(gate.choose(means[row])), stamp_ns)
+                decided[row] = (chosen, EstimateFlag.NONE)
         chosen, flag = decided[row]
         self.experts[state] = None if flag else gate.experts[chosen]
         return chosen, flag

@@ -12,6 +12,13 @@ below it the second; where the gate's own features cannot be formed (a sensor it
 is missing) the ``fallback`` expert does. The shipped mixture's gate is one forest
 shared by every state, labelled by the setting a window came from
 (``offline.gate_training``).
+
+Over time an :class:`ExpertHold` stands between the gate and the estimates: an expert
+with a hold time in :attr:`ExpertGate.hold_s` keeps answering until the gate has
+preferred the other for that long, by the frames' stamps. In a formation a few states
+at a time pass near their nominal values, and for some seconds the window looks like
+the study's protocol to the gate although the joint expert is the better one there
+(docs/formation.md has the measurements).
 """
 
 from dataclasses import dataclass, field
@@ -33,7 +40,9 @@ class ExpertGate:
     ``experts`` names the expert at gate value 1 first and the one at 0 second;
     ``feature_min``/``feature_max`` (k,) the training range of its features; ``metrics``
     how well grouped cross-validation chose; ``dataset`` the data it learned from;
-    ``hyperparameters`` the forest's limits.
+    ``hyperparameters`` the forest's limits; ``hold_s`` {expert: s}, how long the gate
+    must prefer the other expert before that one stops answering (:class:`ExpertHold`;
+    an expert not named has none).
     """
 
     features: FeatureSpec
@@ -46,6 +55,7 @@ class ExpertGate:
     metrics: dict = field(default_factory=dict)
     dataset: dict = field(default_factory=dict)
     hyperparameters: dict = field(default_factory=dict)
+    hold_s: dict = field(default_factory=dict)
     #: The gate's output is a share, not a state: it publishes no std.
     uncertainty = UNCALIBRATED
 
@@ -55,6 +65,39 @@ class ExpertGate:
         with np.errstate(invalid='ignore'):
             chosen = np.where(values >= self.threshold, 0, 1)
         return np.where(np.isfinite(values), chosen, self.experts.index(self.fallback))
+
+
+class ExpertHold:
+    """
+    A gate's choice over a stream of frames, with hold times.
+
+    ``experts`` are the gate's expert names in its order, ``hold_s`` {expert: s} as
+    :attr:`ExpertGate.hold_s`. :meth:`choose` takes the index of the expert the gate
+    prefers on a frame and returns the index of the one that answers: the expert
+    answering goes on answering until the gate has preferred the other on every frame
+    for at least the answering expert's hold time, measured between frame stamps (ns);
+    an expert without one gives way at once.
+    """
+
+    def __init__(self, experts, hold_s):
+        self._hold_ns = [round(hold_s.get(name, 0.0) * 1e9) for name in experts]
+        self.clear()
+
+    def clear(self):
+        """Forget the choice (the stream restarted): the next frame's choice answers."""
+        self._current = None
+        self._other_since_ns = None
+
+    def choose(self, preferred, stamp_ns):
+        """Return the index of the expert that answers at ``stamp_ns`` (ns)."""
+        if self._current is None or preferred == self._current:
+            self._current, self._other_since_ns = preferred, None
+        else:
+            if self._other_since_ns is None:
+                self._other_since_ns = stamp_ns
+            if stamp_ns - self._other_since_ns >= self._hold_ns[self._current]:
+                self._current, self._other_since_ns = preferred, None
+        return self._current
 
 
 @dataclass(frozen=True)

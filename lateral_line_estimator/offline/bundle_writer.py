@@ -183,8 +183,8 @@ def _gate_entry(state, gate, file_name, digest):
         'forest': {'n_trees': int(gate.forest.n_trees), 'n_nodes': int(gate.forest.n_nodes),
                    'max_depth': int(gate.forest.max_depth),
                    'n_features': int(gate.forest.n_features)},
-        'hyperparameters': gate.hyperparameters, 'metrics': gate.metrics,
-        'dataset': gate.dataset}
+        'hold_s': gate.hold_s, 'hyperparameters': gate.hyperparameters,
+        'metrics': gate.metrics, 'dataset': gate.dataset}
 
 
 def write_mixture_bundle(path, experts, gates, replace=False):

@@ -140,6 +140,49 @@ def test_a_sensor_only_the_gate_reads_lost_hands_the_frame_to_the_fallback_exper
     np.testing.assert_allclose(ours[np.isfinite(ours)], from_study[np.isfinite(from_study)])
 
 
+def formation_then_nominal_frames(bundle, seconds=(6.0, 8.0), seed=6):
+    """Return frames: still water for the tare, FORMATION, then every state nominal."""
+    settings = bundle.pretreatment
+    simulator = FlumeSimulator(rate_hz=settings.rate_hz, seed=seed)
+    parts = [simulator.advance(settings.tare_samples, FORMATION, flow_on=False)]
+    for state, duration_s in zip((FORMATION, NOMINAL), seconds):
+        parts.append(simulator.advance(int(duration_s * settings.rate_hz), state))
+    return simulated_frames(type(parts[0]).concatenate(parts), settings.rate_hz)
+
+
+def test_a_hold_time_keeps_the_joint_expert_answering_after_the_gate_turns(mixture, tmp_path):
+    mixed, _, joint, _, _ = mixture
+    held = edited_copy(mixed, tmp_path, lambda m: m['gates']['alpha'].update(
+        hold_s={'joint': 2.0}))
+    assert load_bundle(held).models['alpha'].gate.hold_s == {'joint': 2.0}
+    frames = formation_then_nominal_frames(load_bundle(mixed))
+    (_, free), (values, kept), (from_joint, _) = (alpha_values(path, frames)
+                                                  for path in (mixed, held, joint))
+    rate_hz = load_bundle(mixed).pretreatment.rate_hz
+    # Where the gate alone picks joint, the held mixture does too.
+    assert (kept[free == 'joint'] == 'joint').all()
+    # After the last joint frame of the free mixture, joint answers 2 s more when held.
+    last_joint = np.flatnonzero(free == 'joint')[-1]
+    assert (free[last_joint + 1:] == 'study').all()
+    assert (kept[last_joint + 1:last_joint + 1 + int(2.0 * rate_hz)] == 'joint').all()
+    assert kept[-1] == 'study'
+    rows = kept == 'joint'
+    np.testing.assert_allclose(values[rows], from_joint[rows])
+
+
+def test_mix_writes_the_hold_times_it_is_given(mixture, tmp_path, capsys):
+    _, study, joint, study_fresh, joint_fresh = mixture
+    arguments = ['mix', '--expert', f'study={study}', '--expert', f'joint={joint}',
+                 '--data', f'study={study_fresh}', '--data', f'joint={joint_fresh}',
+                 '--window-s', '1', '--n-estimators', '5', '--cv-splits', '0']
+    for bad in ('other=1', 'joint=-2', 'joint=soon'):
+        assert cli.main(arguments + ['--hold-s', bad, '--out', str(tmp_path / 'bad')]) == 1
+        assert '--hold-s takes NAME=SECONDS' in capsys.readouterr().err
+    assert not (tmp_path / 'bad').exists()
+    assert cli.main(arguments + ['--hold-s', 'joint=2.5', '--out', str(tmp_path / 'held')]) == 0
+    assert load_bundle(tmp_path / 'held').models['alpha'].gate.hold_s == {'joint': 2.5}
+
+
 def edited_copy(mixed, tmp_path, edit, path='manifest.json'):
     """Return a copy of the mixture whose file ``path`` (JSON) ``edit`` changed in place."""
     copy = tmp_path / 'copy'
@@ -160,6 +203,8 @@ def edited_copy(mixed, tmp_path, edit, path='manifest.json'):
     (lambda m: m['gates']['alpha'].update(threshold=1.5), 'must lie in (0, 1)'),
     (lambda m: m['gates']['alpha'].update(fallback='other'), 'is not an expert'),
     (lambda m: m['gates']['alpha'].update(sha256='0' * 64), 'checksum mismatch'),
+    (lambda m: m['gates']['alpha'].update(hold_s={'other': 1.0}), 'hold_s must map experts'),
+    (lambda m: m['gates']['alpha'].update(hold_s={'joint': -1.0}), 'hold_s must map experts'),
     (lambda m: m.update(simulated=False), 'simulated must be true'),
 ])
 def test_a_broken_mixture_manifest_is_refused_naming_the_problem(mixture, tmp_path, edit,
