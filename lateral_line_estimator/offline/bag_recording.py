@@ -17,9 +17,12 @@ messages with the ``rosbags`` typestore so that recording needs no ROS installat
 (test_record_command.py proves the bag holds the messages the driver builds).
 """
 
+import contextlib
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
+import signal
+import threading
 
 from lateral_line_estimator.driver.protocol import BinaryFrameParser, encode_binary
 from lateral_line_estimator.driver.readings import (DEFAULT_PRESSURE_VARIANCE_PA2,
@@ -140,6 +143,28 @@ def ground_truth_messages(state, flow_on):
 MAX_DURATION_S = 3 * 3600.0
 
 
+@contextlib.contextmanager
+def _sigint_requests_stop():
+    """
+    Within the block, SIGINT appends to the yielded list instead of raising.
+
+    A ``KeyboardInterrupt`` raised inside the bag writer's write cut a record in two
+    and left a bag that no reader opens; the loop checks the list between frames
+    instead. Only where Python's own handler is in place (the main thread, SIGINT not
+    ignored or taken by the caller) is it replaced, and it is restored after.
+    """
+    requests = []
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield requests
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: requests.append(signum))
+    try:
+        yield requests
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def record_bag(path, schedule, settings=RecordSettings(), progress=None):
     """
     Simulate ``schedule`` and write it as a bag at ``path`` (a new directory).
@@ -147,9 +172,10 @@ def record_bag(path, schedule, settings=RecordSettings(), progress=None):
     Return a summary dict: frames, duration_s, lead_in_s (still water at the start),
     messages per topic, withheld pressure readings, bag size in bytes, and
     ``interrupted``. ``progress(frames_written, frames_total)``, if given, is called
-    once per second of data. A Ctrl-C (``KeyboardInterrupt``) while writing stops the
-    recording there: the bag is closed as it is (valid, shorter) and ``interrupted`` is
-    True. A schedule longer than :data:`MAX_DURATION_S` raises ``ValueError``.
+    once per second of data. A Ctrl-C (SIGINT) while writing stops the recording after
+    the frame being written: the bag is closed as it is (valid, shorter) and
+    ``interrupted`` is True. A schedule longer than :data:`MAX_DURATION_S` raises
+    ``ValueError``.
     """
     if not schedule.duration_s <= MAX_DURATION_S:
         raise ValueError(f'the session lasts {schedule.duration_s:g} s, more than the '
@@ -169,27 +195,29 @@ def record_bag(path, schedule, settings=RecordSettings(), progress=None):
     written = 0
     interrupted = False
     every = max(1, round(settings.rate_hz))
-    with BagWriter(path, settings.storage, settings.namespace) as bag:
+    # The handler outlives the writer, so that a Ctrl-C cannot cut its close either.
+    with _sigint_requests_stop() as stop_requests, \
+            BagWriter(path, settings.storage, settings.namespace) as bag:
         for topic, (msgtype, qos) in RECORDED_TOPICS.items():
             bag.add_topic(topic, msgtype, qos)
-        try:
-            for row, sent in enumerate(board_frames(recording, settings.rate_hz)):
-                (frame,) = parser.feed(encode_binary(sent))
-                readings = readings_from_frame(frame, DEFAULT_PRESSURE_VARIANCE_PA2, stuck)
-                withheld += int((~readings.pressure_valid).sum())
-                receive_ns = settings.start_time_ns + round(row * 1e9 / settings.rate_hz) \
-                    + latency_ns
-                stamp_ns = smoother.stamp(receive_ns, frame.mcu_time_us)
-                messages = sensor_messages(readings, stamp_ns) + ground_truth_messages(
-                    recording.state[row], recording.flow_on[row])
-                for topic, message in messages:
-                    bag.write(topic, stamp_ns, message)
-                    counts[topic] += 1
-                written = row + 1
-                if progress is not None and written % every == 0:
-                    progress(written, len(recording))
-        except KeyboardInterrupt:
-            interrupted = True  # the writer still closes the bag: valid, only shorter
+        for row, sent in enumerate(board_frames(recording, settings.rate_hz)):
+            if stop_requests:
+                interrupted = True  # the writer still closes the bag: valid, only shorter
+                break
+            (frame,) = parser.feed(encode_binary(sent))
+            readings = readings_from_frame(frame, DEFAULT_PRESSURE_VARIANCE_PA2, stuck)
+            withheld += int((~readings.pressure_valid).sum())
+            receive_ns = settings.start_time_ns + round(row * 1e9 / settings.rate_hz) \
+                + latency_ns
+            stamp_ns = smoother.stamp(receive_ns, frame.mcu_time_us)
+            messages = sensor_messages(readings, stamp_ns) + ground_truth_messages(
+                recording.state[row], recording.flow_on[row])
+            for topic, message in messages:
+                bag.write(topic, stamp_ns, message)
+                counts[topic] += 1
+            written = row + 1
+            if progress is not None and written % every == 0:
+                progress(written, len(recording))
     flowing = np.flatnonzero(recording.flow_on)
     lead_in = flowing[0] if len(flowing) else len(recording)
     return {'path': str(path), 'frames': written, 'interrupted': interrupted,

@@ -2,7 +2,9 @@
 
 import json
 import math
+import os
 from pathlib import Path
+import signal
 
 from lateral_line_estimator import cli
 from lateral_line_estimator.driver.protocol import BinaryFrameParser, encode_binary
@@ -12,7 +14,8 @@ from lateral_line_estimator.nodes.driver_messages import DriverMessages
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
 from lateral_line_estimator.nodes.serial_driver import PARAMETERS
 from lateral_line_estimator.offline.bag_recording import (board_frames, DEFAULT_START_TIME_NS,
-                                                          FRAME_ID_PREFIX, IMU_FRAME_ID, truncated)
+                                                          FRAME_ID_PREFIX, IMU_FRAME_ID,
+                                                          record_bag, truncated)
 from lateral_line_estimator.offline.bagio import BagReader, RECORDED_TOPICS, SENSOR_DATA_QOS
 from lateral_line_estimator.sim import FlumeSimulator
 from lateral_line_estimator.sim.schedule import Schedule
@@ -152,6 +155,26 @@ def test_sweep_steps_a_state_through_its_grid_with_the_others_held(tmp_path, cap
     assert cli.main(['record', '--out', str(tmp_path / 'x'), '--schedule', 'any.yaml',
                      '--state', 'A=0.1']) == 1
     assert 'exclude each other' in capsys.readouterr().err
+
+
+def test_sigint_while_writing_stops_between_frames_and_leaves_a_whole_bag(tmp_path):
+    sent = []
+
+    def interrupt_once(written, total):
+        if not sent:
+            sent.append(written)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    handler = signal.getsignal(signal.SIGINT)
+    summary = record_bag(tmp_path / 'bag', Schedule.steady(NOMINAL, 20.0, lead_in_s=2.0),
+                         progress=interrupt_once)
+    # Python's handler is back, and the recording stopped at the next frame.
+    assert signal.getsignal(signal.SIGINT) is handler
+    assert summary['interrupted'] and summary['frames'] == sent[0]
+    with BagReader(tmp_path / 'bag') as bag:
+        kinds = [message[0] for message in bag.lateral_line_messages()]
+    assert kinds.count('imu') == sent[0]
+    assert set(kinds) == {'pressure', 'imu', 'truth', 'flow_on'}
 
 
 def test_truncated_cuts_or_holds_the_last_step():
