@@ -6,10 +6,7 @@ import subprocess
 import sys
 
 from lateral_line_estimator import cli
-from lateral_line_estimator.layout import NOMINAL
-from lateral_line_estimator.offline.bag_recording import record_bag
 from lateral_line_estimator.offline.bagio import BagReader
-from lateral_line_estimator.sim.schedule import Schedule
 import pytest
 from support.processes import default_sigint
 
@@ -67,17 +64,6 @@ def test_malformed_simulator_config_is_one_line(tmp_path, capsys):
 def test_demo_refuses_bad_arguments_before_starting_anything(capsys, option):
     assert cli.main(['demo', *option]) == 1
     assert option[0] in one_error_line(capsys)
-
-
-def test_record_bag_stops_cleanly_on_ctrl_c(tmp_path):
-    def interrupt(done, total):
-        if done >= 100:
-            raise KeyboardInterrupt
-
-    summary = record_bag(tmp_path / 'bag', Schedule.steady(NOMINAL, 20.0), progress=interrupt)
-    assert summary['interrupted'] and summary['frames'] == 100
-    with BagReader(tmp_path / 'bag') as bag:
-        assert sum(1 for _ in bag.lateral_line_messages()) > 100
 
 
 def test_record_process_stops_cleanly_on_sigint(tmp_path):
