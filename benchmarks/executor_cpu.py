@@ -5,7 +5,8 @@ The estimator node's CPU under each rclpy executor, fed whole frames at a fixed 
     .venv/bin/python benchmarks/executor_cpu.py --executors single events
 
 Per executor a child process builds the estimator node (shipped bundle, params.yaml's
-values, ``input_topics: frame``) and spins it with that executor: ``single``
+values, ``input_topics: frame``) and spins it with that executor: ``direct``
+(the package's ``nodes.executor.DirectExecutor``, what the nodes run on), ``single``
 (``SingleThreadedExecutor``, what ``rclpy.spin`` uses), ``multi``
 (``MultiThreadedExecutor``, 2 threads) or ``events`` (``rclpy.experimental.EventsExecutor``,
 the C++ events executor). This process publishes ``lateral_line/frame`` messages at
@@ -25,12 +26,13 @@ import psutil
 
 #: Seconds of frames before measuring (discovery, bundle load, tare).
 WARMUP_S = 4.0
-EXECUTORS = ('single', 'multi', 'events')
+EXECUTORS = ('direct', 'single', 'multi', 'events')
 
 
 def child(kind):
     """Build the estimator node and spin it with the executor ``kind`` (in the child)."""
     from lateral_line_estimator.nodes.estimator_node import EstimatorNode
+    from lateral_line_estimator.nodes.executor import DirectExecutor
     from lateral_line_estimator.paths import default_params_file
     import rclpy
     from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
@@ -44,6 +46,8 @@ def child(kind):
         executor = EventsExecutor()
     elif kind == 'multi':
         executor = MultiThreadedExecutor(num_threads=2)
+    elif kind == 'direct':
+        executor = DirectExecutor()
     else:
         executor = SingleThreadedExecutor()
     executor.add_node(node)

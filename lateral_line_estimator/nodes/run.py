@@ -44,6 +44,7 @@ import signal
 import sys
 
 from lateral_line_estimator.nodes.dds_teardown import detach_discovery, DETACH_TIMEOUT_S
+from lateral_line_estimator.nodes.executor import spin as spin_directly
 import rclpy
 
 #: Seconds the cleanup (destroy the node, shut rclpy down) may take before the process
@@ -57,11 +58,12 @@ def _stop_requested(signum, frame):
 
 
 def run_node(name, node_factory, args=None, errors=(ValueError,), report=None,
-             spin=rclpy.spin):
+             spin=spin_directly):
     """
     Run one node from ``rclpy.init(args=args)`` to shutdown; return the exit code.
 
-    ``node_factory()`` builds the node, then ``spin(node)`` runs it until it returns or
+    ``node_factory()`` builds the node, then ``spin(node)`` (default: a
+    :class:`~lateral_line_estimator.nodes.executor.DirectExecutor`) runs it until it returns or
     SIGINT/SIGTERM shuts the context down (exit code 0). An exception in ``errors``
     raised by either while the context is ok goes to ``report(error)`` (default:
     ``<name>: <error>`` printed to standard error) and gives exit code 1; any other

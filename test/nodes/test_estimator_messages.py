@@ -8,6 +8,7 @@ from lateral_line_estimator.estimation.estimator import Estimate, EstimateFlag, 
 from lateral_line_estimator.layout import STATES
 from lateral_line_estimator.nodes.estimate_messages import (decode_relative_estimates,
                                                             decode_relative_states,
+                                                            euler_quaternion,
                                                             INVALID_STD, NOT_ESTIMATED,
                                                             relative_estimates_message,
                                                             relative_pose_message,
@@ -85,6 +86,12 @@ def test_relative_pose_has_d_on_z_and_the_euler_quaternion_and_the_variances():
     expected = np.diag([UNOBSERVED_VARIANCE, UNOBSERVED_VARIANCE, 0.005 ** 2, 0.03 ** 2,
                         0.02 ** 2, 0.04 ** 2])
     np.testing.assert_allclose(covariance, expected, rtol=1e-12)
+
+
+def test_euler_quaternion_is_scipys():
+    angles = np.random.default_rng(5).uniform(-np.pi, np.pi, (500, 3))
+    ours = np.array([euler_quaternion(*row) for row in angles])
+    np.testing.assert_allclose(ours, Rotation.from_euler('ZYX', angles).as_quat(), atol=1e-15)
 
 
 def test_a_pose_without_any_valid_state_is_identity_with_all_axes_unobserved():
