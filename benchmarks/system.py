@@ -35,6 +35,14 @@ under any latency figure of processes on this machine. The bundle is trained at 
 at other rates the estimates are wrong but cost the same work per frame, which is what
 is measured here.
 
+For the CPU goals' rates it also measures what this host adds to any per-frame work:
+the estimator's own update (the package's ``OnlineEstimator``, in this process, no ROS)
+back to back and paced at the rate, and the CPU of a bare pseudo-terminal reader
+(``select`` + ``read`` of one frame per period), the floor of any serial driver here.
+A host whose idle cores lose their caches (a VM's vCPUs are lent to other guests)
+makes the same work cost more per frame the longer the core sleeps between frames;
+each CPU goal line says how much of the node's figure that is.
+
 ``--pi-class`` adds a run at ``--pi-rate-hz`` (50) with each node pinned to a core of
 its own (``sched_setaffinity``, what ``taskset`` does) and held by a CFS quota of the
 Linux cpu cgroup to ``1 / --pi-slowdown`` of that core (default 3.5: a Raspberry Pi 4
@@ -314,6 +322,84 @@ def timer_jitter(seconds=10.0, period_s=0.01):
             'p99_ms': float(np.percentile(late_ms, 99)), 'max_ms': float(late_ms.max())}
 
 
+def paced_update(bundle, rate_hz, updates=250):
+    """
+    Return the estimator's own update CPU (ms per call): back to back and paced.
+
+    The package's ``OnlineEstimator`` on a simulated stream, in this process, no ROS:
+    ``back_to_back_ms`` is the median thread CPU of one update called in a loop (what
+    ``lateral-line bench`` reports), ``paced_ms`` the median when each call waits for
+    its deadline at ``rate_hz``, as the node's do. The same work costs more paced on a
+    host whose idle core loses its caches (a VM's vCPU is given to other guests), which
+    is this host's share of the node's CPU per frame.
+    """
+    from lateral_line_estimator.estimation.estimator import OnlineEstimator
+    from lateral_line_estimator.offline.estimator_bench import simulated_stream
+    from threadpoolctl import threadpool_limits
+
+    frames, _ = simulated_stream(bundle, 2 * updates / bundle.pretreatment.rate_hz + 10)
+    figures = {}
+    with threadpool_limits(limits=1):
+        for name, period_s in (('back_to_back_ms', 0.0), ('paced_ms', 1.0 / rate_hz)):
+            estimator = OnlineEstimator(bundle)
+            for frame in frames[:-updates]:
+                estimator.update(frame)
+            cpu, start = [], time.monotonic()
+            for index, frame in enumerate(frames[-updates:], 1):
+                before = time.thread_time()
+                estimator.update(frame)
+                cpu.append(time.thread_time() - before)
+                delay = start + index * period_s - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            figures[name] = 1e3 * float(np.median(cpu))
+    return figures
+
+
+def pty_reader_cpu(rate_hz, seconds=5.0, frame_bytes=64):
+    """
+    Return the CPU (% of one core) of a bare pseudo-terminal reader at ``rate_hz``.
+
+    One thread writes a ``frame_bytes`` frame per period to a pseudo-terminal, another
+    waits in ``select`` and reads it, as the driver's reader does; the reader's own
+    thread CPU over the run is the floor of any serial driver's CPU on this host.
+    """
+    import select
+    import threading
+
+    controller, device = os.openpty()
+    stop = threading.Event()
+    used = []
+
+    def read():
+        before = time.thread_time()
+        while not stop.is_set():
+            if select.select([device], [], [], 0.1)[0]:
+                os.read(device, 4096)
+        used.append(time.thread_time() - before)
+
+    reader = threading.Thread(target=read)
+    start = time.monotonic()
+    reader.start()
+    for index in range(1, int(seconds * rate_hz) + 1):
+        os.write(controller, bytes(frame_bytes))
+        delay = start + index / rate_hz - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    stop.set()
+    reader.join()
+    elapsed = time.monotonic() - start
+    os.close(controller)
+    os.close(device)
+    return 100.0 * used[0] / elapsed
+
+
+def host_costs(bundle, rates):
+    """Return, per rate, the paced update (ms) and the bare pty reader (% of a core)."""
+    return {rate: {**paced_update(bundle, rate), 'pty_reader_percent': pty_reader_cpu(rate)}
+            for rate in rates}
+
+
 def print_table(results):
     """Print one row per rate: frames, latency, CPU and RSS per node."""
     print(f"{'rate Hz':>12}{'sent':>8}{'dropped':>9}{'lat med ms':>12}{'lat p99 ms':>12}"
@@ -338,8 +424,25 @@ def _check(passed, text):
     return f"{'PASS' if passed else 'FAIL'}: {text}"
 
 
-def goal_lines(results, soak, jitter):
-    """Return the goal checks as text lines (PASS/FAIL, or NOT JUDGED for latency)."""
+def _host_share(name, rate, host):
+    """Return what the host alone costs of ``name``'s CPU at ``rate`` (text)."""
+    costs = host.get(rate)
+    if costs is None:
+        return ''
+    if name == 'estimator':
+        return (f'; the update alone, paced at {rate:g} Hz here, is '
+                f"{costs['paced_ms'] * rate / 10:.1f} % ({costs['paced_ms']:.2f} ms a call, "
+                f"{costs['back_to_back_ms']:.2f} ms back to back)")
+    return f"; a bare pty reader at {rate:g} Hz here: {costs['pty_reader_percent']:.1f} %"
+
+
+def goal_lines(results, soak, jitter, host=None):
+    """
+    Return the goal checks as text lines (PASS/FAIL, or NOT JUDGED for latency).
+
+    ``host`` (:func:`host_costs`) adds to each CPU line what the host alone costs.
+    """
+    host = host or {}
     lines = []
     for row in results:
         if row.get('confined'):
@@ -348,7 +451,8 @@ def goal_lines(results, soak, jitter):
         for name, most in GOAL_CPU_PERCENT.get(rate, {}).items():
             cpu = row['cpu_percent'][name]
             lines.append(_check(cpu <= most, f'{name} CPU {cpu:.1f} % of one core at {rate:g} '
-                                             f'Hz (goal <= {most:g} %)'))
+                                             f'Hz (goal <= {most:g} %)'
+                                             f'{_host_share(name, rate, host)}'))
         if rate in GOAL_NO_DROP_RATES_HZ:
             lines.append(_check(row['frames_dropped'] == 0,
                                 f"{row['frames_dropped']} frames dropped at {rate:g} Hz "
@@ -430,6 +534,11 @@ def main(argv=None):
     print('host timer jitter (a bare 100 Hz sleep loop, 10 s): late median '
           f"{jitter['median_ms']:.2f} ms, p99 {jitter['p99_ms']:.2f} ms, max "
           f"{jitter['max_ms']:.2f} ms", flush=True)
+    host = host_costs(bundle, [rate for rate in GOAL_CPU_PERCENT if rate in args.rates])
+    for rate, costs in host.items():
+        print(f"host at {rate:g} Hz: estimator update {costs['back_to_back_ms']:.2f} ms back to "
+              f"back, {costs['paced_ms']:.2f} ms paced at the rate; a bare pty reader "
+              f"{costs['pty_reader_percent']:.1f} % of a core", flush=True)
     results, soak, pi_row = [], None, None
     with tempfile.TemporaryDirectory(prefix='lateral_line_bench_') as work_dir:
         for rate_hz in args.rates:
@@ -460,13 +569,14 @@ def main(argv=None):
               f"{rss['serial_driver']:+.2f} MB/h, estimator {rss['estimator']:+.2f} MB/h")
     print(f'host timer jitter p99 {jitter["p99_ms"]:.2f} ms; load average at the end '
           f'{os.getloadavg()[0]:.2f}')
-    for line in goal_lines(results, soak, jitter):
+    for line in goal_lines(results, soak, jitter, host):
         print(line)
     if pi_row is not None:
         for line in pi_lines(pi_row, args.pi_slowdown):
             print(line)
     if args.json is not None:
-        args.json.write_text(json.dumps({'host_timer_jitter': jitter, 'rates': results,
+        args.json.write_text(json.dumps({'host_timer_jitter': jitter, 'host_costs': host,
+                                         'rates': results,
                                          'pi_class': pi_row, 'pi_slowdown': args.pi_slowdown,
                                          'soak': soak}, indent=1) + '\n')
     return 0

@@ -5,12 +5,13 @@ rclpy's ``SingleThreadedExecutor`` rebuilds its wait set in Python on every wake
 (every entity's handle entered into an ``ExitStack``, lists filtered by callback
 group, a new ``WaitSet``), wraps each callback in a ``Task`` coroutine, and after every
 callback triggers its own guard condition, so each frame costs a second, empty wake-up.
-For the estimator (one frame subscription, three timers, eight services, twelve QoS
-event handlers) that is about a third of its CPU per frame (benchmarks/README.md,
-issue 16). :class:`DirectExecutor` does the same work once per change instead of once
-per wake-up: it enters the nodes' handles and builds one wait set when the set of
-entities changes (rclpy calls :meth:`wake` whenever one is created or destroyed), then
-per wake-up refills and waits on it and calls what is ready, in rclpy's order (timers,
+For the estimator (one frame subscription, two timers, eight services, twelve QoS
+event handlers) that was a third of its profile's samples, and this executor takes
+15-25 % off its CPU per frame (benchmarks/README.md, issue 16).
+:class:`DirectExecutor` does that work once per change instead of once per wake-up:
+it enters the nodes' handles and builds one wait set when the set of entities changes
+(rclpy calls :meth:`wake` whenever one is created or destroyed), then per wake-up
+refills and waits on it and calls what is ready, in rclpy's order (timers,
 subscriptions, services, QoS event handlers), with no task and no second wake-up.
 
 It serves what the package's nodes use: subscriptions, timers, services (the

@@ -38,7 +38,7 @@ def simulated_frames(recording, rate_hz):
                         recording.gyro_radps[i]) for i in range(len(recording))]
 
 
-def _stream(bundle, seconds, state=NOMINAL, seed=0):
+def simulated_stream(bundle, seconds, state=NOMINAL, seed=0):
     """Return frames: the tare's still water, then ``seconds`` s of ``state`` with flow."""
     settings = bundle.pretreatment
     lead_in_s = settings.tare_samples / settings.rate_hz
@@ -107,7 +107,8 @@ def bench(models_dir, updates=200, seed=0):
     load_s = time.perf_counter() - start
     settings = bundle.pretreatment
     warmup_count = _warmup_frames(bundle)
-    frames, _ = _stream(bundle, (warmup_count + updates) / settings.rate_hz + 1.0, seed=seed)
+    frames, _ = simulated_stream(bundle, (warmup_count + updates) / settings.rate_hz + 1.0,
+                                 seed=seed)
     warmup, timed = frames[:warmup_count], frames[warmup_count:warmup_count + updates]
     package = OnlineEstimator(bundle)
     package.predict = package_recorder = _Recorder(package.predict)
@@ -166,8 +167,8 @@ def aggregation_study(models_dir, seed=0, seconds=20.0):
     for state in bundle.models:
         low, middle, high = _state_values(state)
         for index, value in enumerate((low, middle, high)):
-            frames, recording = _stream(bundle, seconds, NOMINAL.replace(**{state: value}),
-                                        seed=seed + index)
+            frames, recording = simulated_stream(
+                bundle, seconds, NOMINAL.replace(**{state: value}), seed=seed + index)
             per_sample = _per_sample_predictions(bundle, state, frames)
             truth = recording.state[skip:, STATES.index(state)]
             for variant in variants:
