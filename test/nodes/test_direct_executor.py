@@ -5,10 +5,12 @@ import time
 
 from lateral_line_estimator.nodes.executor import DirectExecutor, spin
 import pytest
-from rcl_interfaces.srv import GetParameters
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int32
 from std_srvs.srv import Trigger
@@ -91,6 +93,27 @@ def test_serves_subscriptions_timers_services_and_parameters(served):
     answer = served.call(GetParameters, '/direct/served/get_parameters',
                          GetParameters.Request(names=['answer']))
     assert answer.values[0].integer_value == 42
+    assert served.errors == []
+
+
+def test_a_parameter_set_through_its_service_changes_a_running_timer(served):
+    ticks = []
+    timer = served.node.create_timer(0.5, lambda: ticks.append(time.monotonic()))
+
+    def on_set(parameters):
+        for parameter in parameters:
+            if parameter.name == 'period_s':
+                timer.timer_period_ns = int(parameter.value * 1e9)
+        return SetParametersResult(successful=True)
+
+    served.node.declare_parameter('period_s', 0.5)
+    served.node.add_on_set_parameters_callback(on_set)
+    result = served.call(SetParameters, '/direct/served/set_parameters', SetParameters.Request(
+        parameters=[Parameter('period_s', value=0.02).to_parameter_msg()]))
+    assert result.results[0].successful
+    start = len(ticks)
+    assert wait_for(lambda: len(ticks) >= start + 20, timeout_s=3)
+    assert served.node.get_parameter('period_s').value == 0.02
     assert served.errors == []
 
 

@@ -11,6 +11,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
 from support.estimator_data import TARE_SAMPLES
@@ -38,9 +39,19 @@ def run_chain(graph, small_bundle, tmp_path, name, *faults):
     finally:
         if board.poll() is None:
             board.kill()
-    assert wait_for(lambda: int(estimates.estimator_values().get('frames_complete', 0))
-                    + int(estimates.estimator_values().get('frames_partial', 0))
-                    >= 0.7 * 450)
+
+    def frames_seen():
+        values = estimates.estimator_values()
+        return int(values.get('frames_complete', 0)) + int(values.get('frames_partial', 0))
+
+    def settled():
+        # On a loaded host the estimator still works through the board's last second
+        # after the board has exited: read its counts once they stop growing.
+        before = frames_seen()
+        time.sleep(0.5)
+        return before >= 0.7 * 450 and frames_seen() == before
+
+    assert wait_for(settled, timeout_s=30)
     f = [decode_relative_states(message)[0]['f'] for _, message in estimates.states]
     return json.loads(stats_path.read_text()), estimates.estimator_values(), f
 
