@@ -48,19 +48,15 @@ class DriverMessages:
                                 readings.pressure_valid.tolist(), readings.accel_mps2.tolist(),
                                 readings.gyro_radps.tolist(), readings.imu_valid)
 
-    def pressures(self, readings, stamp):
-        """Return [(sensor index, FluidPressure in Pa)] of the frame's valid sensors."""
-        pressures = readings.pressure_pa.tolist()
-        variances = readings.pressure_variance_pa2.tolist()
-        messages = []
-        for index, valid in enumerate(readings.pressure_valid.tolist()):
-            if valid:
-                message = self._pressures[index]
-                message.header.stamp = stamp
-                message.fluid_pressure = pressures[index]
-                message.variance = variances[index]
-                messages.append((index, message))
-        return messages
+    def pressure(self, readings, stamp, index):
+        """Return sensor ``index``'s FluidPressure (Pa), or None if it is not valid."""
+        if not readings.pressure_valid[index]:
+            return None
+        message = self._pressures[index]
+        message.header.stamp = stamp
+        message.fluid_pressure = float(readings.pressure_pa[index])
+        message.variance = float(readings.pressure_variance_pa2[index])
+        return message
 
     def pressure_array(self, readings):
         """Return the Float64MultiArray of the nine pressures (Pa), or None if any is invalid."""

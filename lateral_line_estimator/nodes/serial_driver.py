@@ -127,15 +127,18 @@ class SerialDriverNode(Node):
         if not self.context.ok():
             return
         stamp = rclpy.time.Time(nanoseconds=stamp_ns).to_msg()
+        # A message is filled only for a topic with a subscriber: on the robot the
+        # estimator reads the frame topic alone, and filling the ten others every frame
+        # cost 80 us of cold CPU per frame on the test host.
         if self._frame_publisher.get_subscription_count():
             self._frame_publisher.publish(self._messages.frame(readings, stamp))
-        for index, message in self._messages.pressures(readings, stamp):
-            _publish_if_subscribed(self._pressure_publishers[index], message)
+        for index, publisher in enumerate(self._pressure_publishers):
+            if publisher.get_subscription_count():
+                _publish_unless_none(publisher, self._messages.pressure(readings, stamp, index))
         if self._array_publisher.get_subscription_count():
-            array = self._messages.pressure_array(readings)
-            if array is not None:
-                self._array_publisher.publish(array)
-        _publish_if_subscribed(self._imu_publisher, self._messages.imu(readings, stamp))
+            _publish_unless_none(self._array_publisher, self._messages.pressure_array(readings))
+        if self._imu_publisher.get_subscription_count():
+            _publish_unless_none(self._imu_publisher, self._messages.imu(readings, stamp))
 
     def _publish_diagnostics(self):
         status = self.link.status()
@@ -153,9 +156,9 @@ class SerialDriverNode(Node):
         super().destroy_node()
 
 
-def _publish_if_subscribed(publisher, message):
-    """Publish ``message`` (None: nothing) if ``publisher`` has a matched subscriber."""
-    if message is not None and publisher.get_subscription_count():
+def _publish_unless_none(publisher, message):
+    """Publish ``message``; None (a reading not valid this frame) publishes nothing."""
+    if message is not None:
         publisher.publish(message)
 
 

@@ -107,8 +107,8 @@ def test_messages_equal_the_serial_drivers(steady):
         readings = readings_from_frame(frame)
         stamp = rclpy.time.Time(nanoseconds=stamps[row]).to_msg()
         recorded = {topic: data for topic, _, log_ns, data in messages if log_ns == stamps[row]}
-        published = [(f'pressure/{SENSORS[index].lower()}', message)
-                     for index, message in driver.pressures(readings, stamp)]
+        published = [(f'pressure/{sensor.lower()}', driver.pressure(readings, stamp, index))
+                     for index, sensor in enumerate(SENSORS)]
         published.append(('imu/data_raw', driver.imu(readings, stamp)))
         assert len(published) == 10
         for topic, message in published:
