@@ -39,8 +39,9 @@ For the CPU goals' rates it also measures what this host adds to any per-frame w
 the estimator's own update (the package's ``OnlineEstimator``, in this process, no ROS)
 back to back and paced at the rate, and the CPU of a bare pseudo-terminal reader
 (``select`` + ``read`` of one frame per period), the floor of any serial driver here.
-A host whose idle cores lose their caches (a VM's vCPUs are lent to other guests)
-makes the same work cost more per frame the longer the core sleeps between frames;
+A host whose idle cores come back cold (on this VM most likely because other guests
+ran on them) makes the same work cost more per frame the longer a core sleeps between
+frames;
 each CPU goal line says how much of the node's figure that is.
 
 ``--pi-class`` adds a run at ``--pi-rate-hz`` (50) with each node pinned to a core of
@@ -330,8 +331,8 @@ def paced_update(bundle, rate_hz, updates=250):
     ``back_to_back_ms`` is the median thread CPU of one update called in a loop (what
     ``lateral-line bench`` reports), ``paced_ms`` the median when each call waits for
     its deadline at ``rate_hz``, as the node's do. The same work costs more paced on a
-    host whose idle core loses its caches (a VM's vCPU is given to other guests), which
-    is this host's share of the node's CPU per frame.
+    host whose idle core comes back cold; the difference is this host's share of the
+    node's CPU per frame.
     """
     from lateral_line_estimator.estimation.estimator import OnlineEstimator
     from lateral_line_estimator.offline.estimator_bench import simulated_stream
