@@ -2,7 +2,8 @@
 ``lateral-line simulate``: write the study's datasets from the flume simulator.
 
 ``--experiment all`` writes the seven study files (``DIR/<state>.csv``), ``joint`` the
-joint-protocol file (with ``--joint-with-study`` also holding the study's recordings), with
+joint-protocol file (with ``--joint-stepped`` also recordings whose states step once, with
+``--joint-with-study`` also the study's recordings), with
 ``DIR/pretreatment.json`` recording how the HPVs were formed.
 """
 
@@ -15,7 +16,8 @@ from lateral_line_estimator.offline.datasets import (JOINT_EXPERIMENT, read_meta
                                                      write_metadata, write_study)
 from lateral_line_estimator.sim.config import SimConfig
 from lateral_line_estimator.sim.study import (experiment_jobs, joint_jobs, simulate_table,
-                                              study_as_joint_jobs, StudyProtocol)
+                                              stepped_joint_jobs, study_as_joint_jobs,
+                                              StudyProtocol)
 from tqdm import tqdm
 
 HPV_DEFINITION = (
@@ -57,6 +59,10 @@ def register(subparsers):
     parser.add_argument('--joint-states', type=int, default=len(STATES), metavar='K',
                         help='states each joint recording draws (chosen at random per '
                              'recording; the others nominal); default all seven')
+    parser.add_argument('--joint-stepped', type=int, default=0, metavar='N',
+                        help='add N recordings to the joint file whose states step once, '
+                             'from one draw to another, at a random kept sample: the windows '
+                             'after a change of formation (default 0)')
     parser.add_argument('--joint-with-study', action='store_true',
                         help="add the study experiments' recordings (--recordings per grid "
                              'value, the other states nominal) to the joint file, all seven '
@@ -117,12 +123,15 @@ def run(args):
     if args.experiment == JOINT_EXPERIMENT:
         if args.joint_recordings < 1:
             raise ValueError(f'--joint-recordings must be at least 1, got {args.joint_recordings}')
+        if args.joint_stepped < 0:
+            raise ValueError(f'--joint-stepped must be 0 or more, got {args.joint_stepped}')
         plan = {JOINT_EXPERIMENT: joint_jobs(args.joint_recordings, protocol,
                                              args.joint_states)
+                + stepped_joint_jobs(args.joint_stepped, protocol, args.joint_states)
                 + (study_as_joint_jobs(protocol) if args.joint_with_study else [])}
-    elif args.joint_with_study:
-        raise ValueError('--joint-with-study adds to the joint file: use it with '
-                         f'--experiment {JOINT_EXPERIMENT}')
+    elif args.joint_with_study or args.joint_stepped:
+        raise ValueError('--joint-with-study and --joint-stepped add to the joint file: use '
+                         f'them with --experiment {JOINT_EXPERIMENT}')
     else:
         names = STATES if args.experiment == 'all' else (args.experiment,)
         plan = {name: experiment_jobs(name, protocol) for name in names}
@@ -143,7 +152,9 @@ def run(args):
             files[name] = {'file': path.name, 'rows': len(table.sample),
                            'recordings': len(jobs)}
             if name == JOINT_EXPERIMENT:
-                files[name]['study_recordings'] = len(jobs) - args.joint_recordings
+                files[name]['stepped_recordings'] = args.joint_stepped
+                files[name]['study_recordings'] = (len(jobs) - args.joint_recordings
+                                                   - args.joint_stepped)
                 files[name]['drawn_states'] = args.joint_states
             tqdm.write(f'{path}: {len(table.sample)} rows, {len(jobs)} recordings')
     metadata['experiments'].update(files)

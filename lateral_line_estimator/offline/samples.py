@@ -30,12 +30,14 @@ def recording_groups(dataset):
     """
     Return one integer id per row naming its recording.
 
-    A study file's recording numbers may restart at each value, so a recording is the
-    pair (value, recording); holding out a group holds out one whole recording.
+    A study file's recording numbers may restart at each value, so there a recording is
+    the pair (value, recording). A joint file numbers its recordings distinctly, and a
+    recording's states may change during it (``simulate --joint-stepped``), so there the
+    number alone names it. Holding out a group holds out one whole recording.
     """
+    recording = np.asarray(dataset.recording, dtype=float)
     values = np.asarray(dataset.values, dtype=float)
-    keys = np.column_stack([np.asarray(dataset.recording, dtype=float),
-                            values.reshape(len(values), -1)])
+    keys = recording[:, None] if values.ndim == 2 else np.column_stack([recording, values])
     return np.unique(keys, axis=0, return_inverse=True)[1].reshape(-1)
 
 

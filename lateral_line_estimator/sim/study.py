@@ -71,17 +71,37 @@ def recording_seed(seed, experiment, value, recording):
     return np.random.SeedSequence([int(seed), key])
 
 
+@dataclass(frozen=True)
+class StateStep:
+    """
+    A recording whose relative state steps once, at kept sample ``sample``.
+
+    ``before`` holds for the tare, the warm-up and the kept samples before ``sample``;
+    ``after`` from kept sample ``sample`` on (both ``layout.RelativeState``, SI).
+    """
+
+    before: RelativeState
+    after: RelativeState
+    sample: int
+
+
 def simulate_recording(state, protocol, config=SimConfig(), seed=0):
     """
     Return (hpv (samples, 9) Pa, imu (samples, 6), raw ``Recording``) of one recording.
 
-    ``state`` is a ``layout.RelativeState`` (SI) held throughout; ``hpv`` is the kept,
-    smoothed HPV and ``imu`` the same samples' unsmoothed IMU readings.
+    ``state`` is a ``layout.RelativeState`` (SI) held throughout, or a :class:`StateStep`;
+    ``hpv`` is the kept, smoothed HPV and ``imu`` the same samples' unsmoothed IMU
+    readings.
     """
+    step = state if isinstance(state, StateStep) else StateStep(state, state, protocol.samples)
+    if not 0 <= step.sample <= protocol.samples:
+        raise ValueError(f'the step at kept sample {step.sample} lies outside the '
+                         f'{protocol.samples} kept samples')
     simulator = FlumeSimulator(config, protocol.rate_hz, seed)
-    still = simulator.advance(protocol.tare_samples, state, flow_on=False)
-    flowing = simulator.advance(protocol.warmup_samples + protocol.samples, state)
-    raw = Recording.concatenate([still, flowing])
+    still = simulator.advance(protocol.tare_samples, step.before, flow_on=False)
+    flowing = simulator.advance(protocol.warmup_samples + step.sample, step.before)
+    stepped = simulator.advance(protocol.samples - step.sample, step.after)
+    raw = Recording.concatenate([still, flowing, stepped])
     hpv = pretreat_recording(raw.pressure_pa, raw.accel_mps2, protocol.pretreatment,
                              slice(0, protocol.tare_samples))
     kept = slice(len(raw) - protocol.samples, len(raw))
@@ -120,6 +140,23 @@ def experiment_jobs(name, protocol):
             for r in range(protocol.recordings)]
 
 
+def _joint_draw(rng, drawn_states):
+    """Return seven values drawn inside the grid ranges, all but ``drawn_states`` nominal."""
+    values = np.array([rng.uniform(min(STATE_SPECS[name].grid), max(STATE_SPECS[name].grid))
+                       for name in STATES])
+    if drawn_states < len(STATES):
+        nominal = np.ones(len(STATES), dtype=bool)
+        nominal[rng.choice(len(STATES), drawn_states, replace=False)] = False
+        values[nominal] = NOMINAL.as_array()[nominal]
+    return values
+
+
+def _check_drawn_states(drawn_states):
+    if not 1 <= drawn_states <= len(STATES):
+        raise ValueError(f'the states drawn per recording (--joint-states) must be 1 to '
+                         f'{len(STATES)}, got {drawn_states}')
+
+
 def joint_jobs(count, protocol, drawn_states=len(STATES)):
     """
     Return (state, seed, values) of ``count`` joint recordings.
@@ -130,21 +167,38 @@ def joint_jobs(count, protocol, drawn_states=len(STATES)):
     keep their draw and the others sit at their nominal values: the ground between the
     study's one-at-a-time protocol and a formation where everything moves.
     """
-    if not 1 <= drawn_states <= len(STATES):
-        raise ValueError(f'the states drawn per recording (--joint-states) must be 1 to '
-                         f'{len(STATES)}, got {drawn_states}')
+    _check_drawn_states(drawn_states)
     jobs = []
     for r in range(count):
-        seed = recording_seed(protocol.seed, 'joint', r, r)
-        draw_seed, sim_seed = seed.spawn(2)
-        rng = np.random.default_rng(draw_seed)
-        values = np.array([rng.uniform(min(STATE_SPECS[name].grid), max(STATE_SPECS[name].grid))
-                           for name in STATES])
-        if drawn_states < len(STATES):
-            nominal = np.ones(len(STATES), dtype=bool)
-            nominal[rng.choice(len(STATES), drawn_states, replace=False)] = False
-            values[nominal] = NOMINAL.as_array()[nominal]
+        draw_seed, sim_seed = recording_seed(protocol.seed, 'joint', r, r).spawn(2)
+        values = _joint_draw(np.random.default_rng(draw_seed), drawn_states)
         jobs.append((RelativeState.from_array(values), sim_seed, values))
+    return jobs
+
+
+def stepped_joint_jobs(count, protocol, drawn_states=len(STATES)):
+    """
+    Return (``StateStep``, seed, values (samples, 7)) of ``count`` stepped joint recordings.
+
+    Each draws two joint states as :func:`joint_jobs` does and steps from the first to
+    the second at a kept sample drawn uniformly, so that its feature windows reach back
+    over the step by any share: the windows a robot sees for a few seconds after every
+    change of formation, which recordings of held states never show. Each row is
+    labelled with the state it was sampled under. Their streams are their own
+    (experiment ``joint-step``), so they add to a joint file without changing its
+    held-state recordings.
+    """
+    _check_drawn_states(drawn_states)
+    jobs = []
+    for r in range(count):
+        draw_seed, sim_seed = recording_seed(protocol.seed, 'joint-step', r, r).spawn(2)
+        rng = np.random.default_rng(draw_seed)
+        before, after = (_joint_draw(rng, drawn_states) for _ in range(2))
+        sample = int(rng.integers(protocol.samples))
+        values = np.where(np.arange(protocol.samples)[:, None] < sample, before, after)
+        step = StateStep(RelativeState.from_array(before), RelativeState.from_array(after),
+                         sample)
+        jobs.append((step, sim_seed, values))
     return jobs
 
 
@@ -170,7 +224,9 @@ def simulate_table(jobs, protocol, config=SimConfig(), progress=None):
     for state, seed, value in jobs:
         hpv, imu, _ = simulate_recording(state, protocol, config, seed)
         value = np.asarray(value, dtype=float)
-        parts.append((np.broadcast_to(value, (protocol.samples,) + value.shape), hpv, imu))
+        if not isinstance(state, StateStep):
+            value = np.broadcast_to(value, (protocol.samples,) + value.shape)
+        parts.append((value, hpv, imu))
         if progress is not None:
             progress()
     return _table(parts, protocol)

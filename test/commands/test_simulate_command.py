@@ -3,9 +3,11 @@
 import json
 
 from lateral_line_estimator.cli import build_parser, main
+from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.layout import (IMU_COLUMNS, NOMINAL, STATE_SPECS, STATES,
                                            STUDY_COLUMNS)
 from lateral_line_estimator.offline.datasets import read_dataset
+from lateral_line_estimator.offline.samples import dataset_features, recording_groups
 import numpy as np
 import pytest
 
@@ -99,6 +101,43 @@ def test_joint_states_draws_that_many_states_and_keeps_the_others_nominal(tmp_pa
     np.testing.assert_array_equal(two.values[moved], every.values[moved])
     metadata = json.loads((tmp_path / 'two' / 'pretreatment.json').read_text())
     assert metadata['experiments']['joint']['drawn_states'] == 2
+
+
+def test_joint_stepped_recordings_step_once_under_the_physics_of_both_states(tmp_path):
+    assert simulate(tmp_path / 'held', '--experiment', 'joint', '--joint-recordings', '3',
+                    '--imu') == 0
+    assert simulate(tmp_path / 'stepped', '--experiment', 'joint', '--joint-recordings', '3',
+                    '--joint-stepped', '6', '--imu') == 0
+    held, stepped = (read_dataset(tmp_path / name / 'joint.csv') for name in ('held', 'stepped'))
+    first = stepped.recording < 3
+    np.testing.assert_array_equal(stepped.hpv[first], held.hpv)
+    np.testing.assert_array_equal(stepped.values[first], held.values)
+    assert stepped.metadata['experiments']['joint']['stepped_recordings'] == 6
+    # One recording each (the cross-validation keeps it whole), stepping at most once.
+    assert len(np.unique(recording_groups(stepped))) == 9
+    steps = []
+    for recording in range(3, 9):
+        rows = stepped.recording == recording
+        values = stepped.values[rows]
+        changes = np.flatnonzero(np.any(np.diff(values, axis=0) != 0, axis=1))
+        assert len(changes) <= 1
+        steps.extend(changes + 1)
+        for column, name in enumerate(STATES):
+            grid = STATE_SPECS[name].grid
+            assert min(grid) <= values[:, column].min() <= values[:, column].max() <= max(grid)
+        # The follower's roll, from the accelerometer (its noise and turn-on bias about
+        # 0.15 deg each), follows each row's label; two draws lie 30 deg apart on average.
+        roll = np.arctan2(stepped.imu[rows, 1], stepped.imu[rows, 2])
+        assert roll == pytest.approx(values[:, STATES.index('gamma')], abs=0.02)
+    assert len(steps) >= 4 and len(set(steps)) > 1, 'steps at different kept samples'
+    # Windows reach back over the step: a stepped recording warms up once, not per state.
+    spec = FeatureSpec('window', ('P0', 'PL1', 'PR1'), window_s=0.1)
+    features = dataset_features(stepped, spec, 50.0)
+    for recording in range(3, 9):
+        rows = features[stepped.recording == recording]
+        assert np.isnan(rows[:4]).all() and np.isfinite(rows[4:]).all()
+    assert simulate(tmp_path / 'bad', '--experiment', 'd', '--joint-stepped', '2') == 1
+    assert simulate(tmp_path / 'bad', '--experiment', 'joint', '--joint-stepped', '-1') == 1
 
 
 def test_joint_with_study_adds_the_study_recordings_with_all_seven_values(tmp_path):
