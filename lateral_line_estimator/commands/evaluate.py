@@ -6,7 +6,9 @@ file is missing and ``DATA/joint.csv`` exists, to the joint-protocol file instea
 Metrics are in SI units (m, rad, Hz). Beside MAE and R^2 it reports, per state, the
 shares of samples whose error lies within one and within two of the published standard
 deviations (``coverage_1std``, ``coverage_2std``): near 0.68 and 0.95 when the stds
-mean what they say.
+mean what they say; and the share of samples the estimator would not flag
+``OUT_OF_RANGE`` (``in_range``: every feature within its training range widened by the
+estimator's default ``range_margin``).
 """
 
 import json
@@ -40,7 +42,7 @@ def register(subparsers):
                         help=f'states to evaluate (default: all the bundle has; {STATES})')
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object keyed by state (mae, r2, n in SI units, '
-                             'coverage_1std, coverage_2std)')
+                             'coverage_1std, coverage_2std, in_range)')
     parser.set_defaults(func=run)
 
 
@@ -71,16 +73,16 @@ def evaluate_directory(bundle, data_dir):
 
 
 def _print_table(results, out):
-    print(f'{"state":6} {"file":12} {"n":>7} {"R^2":>7} {"MAE":>10} {COVERAGE_HEADER}  '
-          'MAE per true value', file=out)
+    print(f'{"state":6} {"file":12} {"n":>7} {"R^2":>7} {"MAE":>10} {COVERAGE_HEADER} '
+          f'{"in range":>8}  MAE per true value', file=out)
     for state, metrics in results.items():
         spec = STATE_SPECS[state]
         per_value = ', '.join(f'{spec.to_report(value):g}: {spec.to_report(mae):.3g}'
                               for value, mae in metrics.get('mae_per_value', ()))
         print(f'{state:6} {metrics["file"]:12} {metrics["n"]:7d} {metrics["r2"]:7.3f} '
               f'{spec.to_report(metrics["mae"]):7.3g} {spec.report_unit:3} '
-              f'{_coverage_columns(metrics)}  [{spec.report_unit}] {per_value}'
-              f'{_expert_shares(metrics)}', file=out)
+              f'{_coverage_columns(metrics)} {metrics["in_range"]:8.3f}  [{spec.report_unit}] '
+              f'{per_value}{_expert_shares(metrics)}', file=out)
 
 
 def _expert_shares(metrics):

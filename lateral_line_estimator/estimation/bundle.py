@@ -117,6 +117,19 @@ class StateModel:
         return mean, self.uncertainty.apply(tree_std)
 
 
+def feature_limits(model, range_margin):
+    """
+    Return (low, high) (k,): the features' training range widened by ``range_margin``.
+
+    ``model`` is a :class:`StateModel` or a mixture's gate (``feature_min`` and
+    ``feature_max``); each feature's range grows by ``range_margin`` times its span on
+    either side. The estimator flags a window with a feature outside ``OUT_OF_RANGE``,
+    and ``evaluate`` counts the rows inside (``in_range``) with the same limits.
+    """
+    margin = range_margin * (model.feature_max - model.feature_min)
+    return model.feature_min - margin, model.feature_max + margin
+
+
 @dataclass(frozen=True)
 class ModelBundle:
     """

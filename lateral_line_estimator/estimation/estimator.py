@@ -20,6 +20,7 @@ import enum
 import math
 import statistics
 
+from lateral_line_estimator.estimation.bundle import feature_limits
 from lateral_line_estimator.estimation.features import StreamFeatures
 from lateral_line_estimator.estimation.forest import ForestGroups
 from lateral_line_estimator.estimation.frame_sync import SensorFrame
@@ -265,11 +266,7 @@ class OnlineEstimator:
         #: Where each head's features sit in the vector given to the predictor.
         self.feature_slices = dict(zip(names, self._slices))
         self._no_features = [np.full(size, np.nan) for size in sizes]
-        low, high = [], []
-        for model in heads:
-            margin = range_margin * (model.feature_max - model.feature_min)
-            low.append(model.feature_min - margin)
-            high.append(model.feature_max + margin)
+        low, high = zip(*(feature_limits(model, range_margin) for model in heads))
         self._low, self._high = np.concatenate(low), np.concatenate(high)
         self._uses_sensor = np.zeros((len(heads), len(SENSORS)), dtype=bool)
         for row, model in enumerate(heads):

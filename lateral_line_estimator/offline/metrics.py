@@ -9,6 +9,8 @@ of samples with ``|error| <= 1 std`` and ``<= 2 std`` (about 0.68 and 0.95 when 
 mean what they say).
 """
 
+from lateral_line_estimator.estimation.bundle import feature_limits
+from lateral_line_estimator.estimation.settings import DEFAULTS
 from lateral_line_estimator.layout import IMU_COLUMNS
 from lateral_line_estimator.offline.samples import dataset_features, state_values
 from lateral_line_estimator.offline.uncertainty import coverage
@@ -57,13 +59,18 @@ def regression_metrics(truth, estimate, per_value=True, std=None):
     return metrics
 
 
-def evaluate_model(model, dataset, rate_hz, state=None, features_of=None):
+def evaluate_model(model, dataset, rate_hz, state=None, features_of=None,
+                   range_margin=DEFAULTS.range_margin):
     """
-    Return :func:`regression_metrics` of one state's model on a dataset.
+    Return :func:`regression_metrics` of one state's model on a dataset, with ``in_range``.
 
     ``model`` is a :class:`StateModel` or a mixture's :class:`GatedModel`; for the
     latter the metrics add ``experts``, the share of rows each expert answered. The
     coverage figures use the model's calibrated std, as the estimator publishes it.
+    ``in_range`` is the share of rows whose answering model's features all lie within
+    its training range widened by ``range_margin`` (``bundle.feature_limits``): the
+    rows the estimator would not flag ``OUT_OF_RANGE``. Every row counts in the other
+    metrics, as the estimator publishes a flagged estimate's value too.
     ``features_of(spec)`` may supply the dataset's features (a cache shared by the
     states of one file); by default they are computed here.
 
@@ -83,13 +90,24 @@ def evaluate_model(model, dataset, rate_hz, state=None, features_of=None):
     keep = np.logical_and.reduce([np.isfinite(features_of(spec)).all(axis=1)
                                   for spec in model.feature_specs])
     truth = state_values(dataset, state or model.state)[keep]
+
+    def inside(state_model, rows):
+        low, high = feature_limits(state_model, range_margin)
+        window = features_of(state_model.features)[keep][rows]
+        return ((window >= low) & (window <= high)).all(axis=1)
+
     if not hasattr(model, 'gate'):
         estimate, std = model.predict_with_std(features_of(model.features)[keep])
-        return regression_metrics(truth, estimate, per_value=dataset.swept, std=std)
+        metrics = regression_metrics(truth, estimate, per_value=dataset.swept, std=std)
+        metrics['in_range'] = float(np.mean(inside(model, slice(None))))
+        return metrics
     estimate, std, chosen = model.predict_with_std_from(lambda spec: features_of(spec)[keep])
     metrics = regression_metrics(truth, estimate, per_value=dataset.swept, std=std)
     metrics['experts'] = {name: float(np.mean(chosen == index))
                           for index, name in enumerate(model.gate.experts)}
+    metrics['in_range'] = float(sum(np.count_nonzero(inside(model.experts[name], chosen == index))
+                                    for index, name in enumerate(model.gate.experts))
+                                / len(chosen))
     return metrics
 
 

@@ -52,8 +52,13 @@ def test_json_report_per_state(bundle_and_data, capsys):
     assert 0 < report['alpha']['mae'] < 0.3
     assert len(report['alpha']['mae_per_value']) == 19
     for metrics in report.values():
-        assert {'mae', 'r2', 'n', 'coverage_1std', 'coverage_2std'} <= set(metrics)
+        assert {'mae', 'r2', 'n', 'coverage_1std', 'coverage_2std', 'in_range'} <= set(metrics)
         assert 0 <= metrics['coverage_1std'] <= metrics['coverage_2std'] <= 1
+    # Another seed of the training protocol stays nearly all inside the training range
+    # widened by half its span; joint recordings, with every state moving, leave the
+    # one-at-a-time range of the beta model.
+    assert report['alpha']['in_range'] > 0.95
+    assert report['beta']['in_range'] < 0.9
     # Every joint recording has values of its own: no per-value list of one entry each.
     assert 'mae_per_value' not in report['beta']
 
@@ -64,7 +69,7 @@ def test_table_report_and_state_choice(bundle_and_data, capsys):
                      '--states', 'alpha']) == 0
     out = capsys.readouterr().out
     assert 'simulated' in out and 'alpha' in out and 'beta' not in out and 'deg' in out
-    assert '<=1std <=2std' in out
+    assert '<=1std <=2std in range' in out
 
 
 def test_refuses_data_pretreated_otherwise(bundle_and_data, tmp_path, capsys):

@@ -1,5 +1,6 @@
 """``lateral-line mix``: two expert bundles under a learned gate, offline and in the estimator."""
 
+import dataclasses
 import hashlib
 import json
 import shutil
@@ -12,6 +13,7 @@ from lateral_line_estimator.layout import NOMINAL
 from lateral_line_estimator.offline.bundle_writer import write_bundle, write_manifest_checksum
 from lateral_line_estimator.offline.datasets import read_dataset
 from lateral_line_estimator.offline.estimator_bench import simulated_frames
+from lateral_line_estimator.offline.metrics import evaluate_model
 from lateral_line_estimator.offline.samples import pretreatment_of
 from lateral_line_estimator.offline.training import ForestSettings, train_state_model
 from lateral_line_estimator.sim import FlumeSimulator
@@ -85,11 +87,30 @@ def test_evaluate_lets_each_setting_be_answered_by_its_own_expert(mixture, capsy
     mixed, study, joint, study_fresh, joint_fresh = mixture
     on_joint = evaluated(mixed, joint_fresh, capsys)
     assert on_joint['experts']['joint'] > 0.9, on_joint['experts']
-    assert on_joint['r2'] > evaluated(study, joint_fresh, capsys)['r2']
+    study_on_joint = evaluated(study, joint_fresh, capsys)
+    assert on_joint['r2'] > study_on_joint['r2']
     on_study = evaluated(mixed, study_fresh, capsys)
     assert on_study['experts']['study'] > 0.9, on_study['experts']
     assert on_study['r2'] > evaluated(joint, study_fresh, capsys)['r2']
     assert 0 <= on_study['coverage_1std'] <= on_study['coverage_2std'] <= 1
+
+
+def test_in_range_judges_the_expert_that_answered_each_row(mixture):
+    mixed, _, _, _, joint_fresh = mixture
+    model = load_bundle(mixed).models['alpha']
+    dataset = read_dataset(joint_fresh / 'joint.csv')
+
+    def in_range_with_narrowed(name):
+        # A span of zero: every row that expert answers leaves its range.
+        expert_model = model.experts[name]
+        narrowed = dataclasses.replace(expert_model, feature_max=expert_model.feature_min)
+        experts = {**model.experts, name: narrowed}
+        metrics = evaluate_model(dataclasses.replace(model, experts=experts), dataset, 50.0)
+        return metrics['experts'], metrics['in_range']
+
+    experts, unchanged = in_range_with_narrowed('study')
+    assert experts['joint'] > 0.9 and unchanged > 0.9
+    assert in_range_with_narrowed('joint')[1] <= 1.0 - experts['joint'] + 1e-12
 
 
 def formation_frames(bundle, seconds=6.0, seed=5):
