@@ -287,6 +287,7 @@ class OnlineEstimator:
             [group_of.get(name.split('/')[0], len(group_of)) for name in names])
         self._gate_heads = None if not bundle.is_mixture else np.array(
             [name.startswith(GATE_PREFIX) for name in names])
+        self._every_head = np.ones(len(names), dtype=bool)
         # Per head, the calibration from tree spread to published std (bundle's manifest).
         self._std_scale = np.array([model.uncertainty.scale for model in heads])
         self._std_floor = np.array([model.uncertainty.floor for model in heads])
@@ -309,7 +310,8 @@ class OnlineEstimator:
         self.filled_samples = 0
         #: IMU samples withheld as not usable (their place held by the last usable one).
         self.imu_withheld = 0
-        #: The features (k,) each head was given in the last update (NaN when none).
+        #: The features (k,) each head was given in the last update (NaN when none: warming
+        #: up, or a mixture's expert that did not answer, whose features are not formed).
         self.last_features = dict(zip(self.heads, self._no_features))
         if tare_at_start:
             self.request_tare()
@@ -366,14 +368,14 @@ class OnlineEstimator:
         self._last_stamp_ns = frame.stamp_ns
         # The tare's last frame completes it and still returns nothing.
         taring = self.taring
-        computed, imu = self._step(frame.pressure_pa, frame.accel_mps2, frame.gyro_radps,
-                                   lost=False)
-        if computed is None:
+        has_hpv, imu = self._step(frame.pressure_pa, frame.accel_mps2, frame.gyro_radps,
+                                  lost=False)
+        if not has_hpv:
             self.last_features = dict(zip(self.heads, self._no_features))
             flag = EstimateFlag.TARING if taring else EstimateFlag.NOT_TARED
             return EstimateSet(frame.stamp_ns, dict.fromkeys(
                 self.states, Estimate(math.nan, math.nan, flag)))
-        return EstimateSet(frame.stamp_ns, self._estimates(frame, computed, imu))
+        return EstimateSet(frame.stamp_ns, self._estimates(frame, imu))
 
     def _fill(self, previous, frame, missing):
         """
@@ -396,10 +398,10 @@ class OnlineEstimator:
 
     def _step(self, pressure_pa, accel_mps2, gyro_radps, lost):
         """
-        Push one sample through pretreatment and features; return (features, imu).
+        Push one sample through pretreatment into the feature windows; return (HPV, imu).
 
-        ``features`` is :meth:`StreamFeatures.push`'s list, None while there are no HPVs
-        (no tare yet, or taring); ``imu`` (6,) what the features got (None: no IMU).
+        ``HPV`` says whether the sample had one (False before the tare ends: nothing
+        entered the windows); ``imu`` (6,) what the features got (None: no IMU).
         ``lost`` says the sample is filled in for a lost frame. A sample whose IMU is not
         usable gets the last usable one held in its place, for at most the attitude
         filter's ``outage_samples`` in a row, and counts as filled for the states that
@@ -422,7 +424,9 @@ class OnlineEstimator:
         self._last_raw = (pressure_pa, accel, gyro)
         hpv = self._pretreatment.push(pressure_pa, accel)
         imu = None if accel is None else np.concatenate((accel, gyro))
-        return (None if hpv is None else self._features.push(hpv, imu)), imu
+        if hpv is not None:
+            self._features.append(hpv, imu)
+        return hpv is not None, imu
 
     def _too_many_filled(self):
         """Return per head whether its window holds more filled samples than allowed."""
@@ -432,33 +436,22 @@ class OnlineEstimator:
         any_filled = np.cumsum(codes != 0)[ends]
         return np.where(self._needs_imu, any_filled, lost) > self._allowed_filled
 
-    def _estimates(self, frame, computed, imu):
-        """Return {state: Estimate} of a frame from its features and the IMU they got."""
-        vectors = [computed[spec] for spec in self._spec_of]
-        joined = np.concatenate([self._no_features[row] if vector is None else vector
-                                 for row, vector in enumerate(vectors)])
+    def _estimates(self, frame, imu):
+        """Return {state: Estimate} of a frame from the feature windows and its IMU."""
         missing = (self._uses_sensor & np.isnan(frame.pressure_pa)).any(axis=1)
         if imu is None or (self.settings.hydrostatic_compensation
                            and not self._pretreatment.compensating):
             # No usable IMU sample, nor a recent one to hold: no attitude either.
             missing |= self._needs_imu
         lost = self._too_many_filled()
-        missing |= ~np.logical_and.reduceat(np.isfinite(joined), self._starts)
-        with np.errstate(invalid='ignore'):
-            inside = np.logical_and.reduceat((joined >= self._low) & (joined <= self._high),
-                                             self._starts)
-        self.last_features = {name: joined[where]
-                              for name, where in zip(self.heads, self._slices)}
-        flags = np.where([vector is None for vector in vectors], EstimateFlag.WARMING_UP.value,
-                         np.where(missing, EstimateFlag.SENSOR_MISSING.value,
-                                  np.where(lost, EstimateFlag.LOST_FRAMES.value,
-                                           np.where(inside, 0, EstimateFlag.OUT_OF_RANGE.value))))
-        # Non-finite features give NaN, unused. A mixture runs its gates, then only the
-        # forests of the experts they chose.
+        # Non-finite features give NaN, unused. A mixture forms its gates' features and
+        # runs the gates first, then forms and runs only what the chosen experts need.
         if self._gate_heads is None:
+            joined, flags = self._features_and_flags(self._every_head, missing, lost)
             choices = dict.fromkeys(self.states, (0, EstimateFlag.NONE))
             means, tree_stds = self.predict(joined)
         else:
+            joined, flags = self._features_and_flags(self._gate_heads, missing, lost)
             gate_means, _ = self.predict(joined, self._gate_heads)
             decided = {}
             choices = {state: self._choose_expert(state, gate_means, flags, decided,
@@ -466,6 +459,7 @@ class OnlineEstimator:
                        for state in self.states}
             needed = np.zeros(len(self.heads), dtype=bool)
             needed[[self._rows_of[state][expert] for state, (expert, _) in choices.items()]] = True
+            joined, flags = self._features_and_flags(needed | self._gate_heads, missing, lost)
             means, tree_stds = self.predict(joined, needed)
         stds = np.sqrt(np.square(self._std_scale * tree_stds) + np.square(self._std_floor))
         estimates = {}
@@ -481,6 +475,31 @@ class OnlineEstimator:
             value, spread = self._aggregators[state].push(float(means[row]), float(stds[row]))
             estimates[state] = Estimate(value, spread, flag)
         return estimates
+
+    def _features_and_flags(self, heads, missing, lost):
+        """
+        Return (features of every head end to end, flag value per head) for this sample.
+
+        Only the heads selected by the mask ``heads`` get features (the others NaN, and
+        flagged ``WARMING_UP``, unused); ``missing`` and ``lost`` (per head) come from the
+        frame. The features also become :attr:`last_features`.
+        """
+        wanted = {self._spec_of[row] for row in np.flatnonzero(heads)}
+        computed = self._features.features(wanted)
+        vectors = [computed[spec] if use else None for spec, use in zip(self._spec_of, heads)]
+        joined = np.concatenate([self._no_features[row] if vector is None else vector
+                                 for row, vector in enumerate(vectors)])
+        missing = missing | ~np.logical_and.reduceat(np.isfinite(joined), self._starts)
+        with np.errstate(invalid='ignore'):
+            inside = np.logical_and.reduceat((joined >= self._low) & (joined <= self._high),
+                                             self._starts)
+        self.last_features = {name: joined[where]
+                              for name, where in zip(self.heads, self._slices)}
+        flags = np.where([vector is None for vector in vectors], EstimateFlag.WARMING_UP.value,
+                         np.where(missing, EstimateFlag.SENSOR_MISSING.value,
+                                  np.where(lost, EstimateFlag.LOST_FRAMES.value,
+                                           np.where(inside, 0, EstimateFlag.OUT_OF_RANGE.value))))
+        return joined, flags
 
     def _choose_expert(self, state, means, flags, decided, stamp_ns):
         """

@@ -370,7 +370,9 @@ class StreamFeatures:
     one :func:`window_fit` per window length serves every spec of that length, specs
     with the same sensors share their pressure features (``window`` and ``window+imu``
     differ only by the IMU part), and the results equal :func:`window_features` on the
-    same window bit for bit.
+    same window bit for bit. Features are computed when asked for (:meth:`features`),
+    so a sample nobody asks about (a lost frame's filled sample, a mixture expert that
+    does not answer) costs only its place in the buffer.
     """
 
     def __init__(self, specs, rate_hz):
@@ -389,6 +391,8 @@ class StreamFeatures:
         # Specs of one window length and sensors share their pressure features.
         self._pressure_keys = [(spec.sensors, size) for spec, size in zip(self.specs, self._sizes)]
         self._count = 0
+        self._end = 0
+        self._fits, self._moments, self._pressure, self._imu_parts = {}, {}, {}, {}
 
     @property
     def warmup_samples(self):
@@ -399,9 +403,9 @@ class StreamFeatures:
         """Forget the history (after a gap or a new tare)."""
         self._count = 0
 
-    def push(self, hpv_smoothed, imu=None):
+    def append(self, hpv_smoothed, imu=None):
         """
-        Add one sample; return each spec's features (k,), or None while it warms up.
+        Add one sample; :meth:`features` then gives the windows that end with it.
 
         ``hpv_smoothed`` is (9,) smoothed HPV in Pa (NaN for a missing sensor, which
         makes the features involving it NaN); ``imu`` (6,) accelerometer m/s^2 and gyro
@@ -414,35 +418,52 @@ class StreamFeatures:
             if imu is not None:
                 self._imu[row] = imu
         self._count += 1
-        end = slot + self._capacity + 1
-        fits, moments, pressure, imu_parts = {}, {}, {}, {}
+        self._end = slot + self._capacity + 1
+        # This sample's shared work, filled as the specs that need it are asked for.
+        self._fits, self._moments, self._pressure, self._imu_parts = {}, {}, {}, {}
+
+    def features(self, wanted=None):
+        """
+        Return each spec's feature vector (k,) for the last sample, None while warming up.
+
+        ``wanted`` is a set of spec indices (default: every spec); the others are None
+        and cost nothing. Asking again for the same sample reuses the window fits
+        already made, so a caller may ask for some specs first and others later.
+        """
+        end = self._end
         vectors = []
-        for spec, size, columns, key in zip(self.specs, self._sizes, self._columns,
-                                            self._pressure_keys):
-            if self._count < size:
+        for index, (spec, size, columns, key) in enumerate(zip(
+                self.specs, self._sizes, self._columns, self._pressure_keys)):
+            if self._count < size or (wanted is not None and index not in wanted):
                 vectors.append(None)
                 continue
             if spec.feature_set == 'sample':
                 vectors.append(self._hpv[end - 1, columns])
                 continue
             if spec.feature_set == 'pooled':
-                if size not in moments:
-                    moments[size] = window_moments(self._hpv[end - size:end])
-                vectors.append(pooled_window_features(moments[size], spec))
+                if size not in self._moments:
+                    self._moments[size] = window_moments(self._hpv[end - size:end])
+                vectors.append(pooled_window_features(self._moments[size], spec))
                 continue
-            if size not in fits:
-                fits[size] = window_fit(self._hpv[end - size:end], self.rate_hz)
-            if key not in pressure:
-                pressure[key] = pressure_window_features(fits[size], spec, self.rate_hz)
+            if size not in self._fits:
+                self._fits[size] = window_fit(self._hpv[end - size:end], self.rate_hz)
+            if key not in self._pressure:
+                self._pressure[key] = pressure_window_features(self._fits[size], spec,
+                                                               self.rate_hz)
             if not spec.uses_imu:
-                vectors.append(pressure[key])
+                vectors.append(self._pressure[key])
                 continue
-            if size not in imu_parts:
+            if size not in self._imu_parts:
                 present = self._imu_present[end - size:end].all()
-                imu_parts[size] = imu_window_features(self._imu[end - size:end] if present
-                                                      else None)
-            vectors.append(np.concatenate((pressure[key], imu_parts[size])))
+                self._imu_parts[size] = imu_window_features(self._imu[end - size:end]
+                                                            if present else None)
+            vectors.append(np.concatenate((self._pressure[key], self._imu_parts[size])))
         return vectors
+
+    def push(self, hpv_smoothed, imu=None):
+        """Add one sample (:meth:`append`) and return every spec's :meth:`features`."""
+        self.append(hpv_smoothed, imu)
+        return self.features()
 
 
 def features_from_recording(hpv, imu, spec, rate_hz):

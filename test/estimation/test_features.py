@@ -80,6 +80,30 @@ def test_one_stream_of_several_specs_equals_each_spec_in_batch():
         again[49][3], features_from_recording(hpv[:60], imu[:60], specs[3], RATE_HZ)[49])
 
 
+def test_features_asked_for_in_parts_or_skipped_equal_the_full_push():
+    hpv, imu = wake_like()
+    specs = [FeatureSpec('window+imu', SENSORS, 4.0), FeatureSpec('window', SENSORS, 4.0),
+             FeatureSpec('window', ('PR1', 'P0'), 1.0), FeatureSpec('pooled', SENSORS, 2.0),
+             FeatureSpec('sample', ('PL2',))]
+    full, parts = StreamFeatures(specs, RATE_HZ), StreamFeatures(specs, RATE_HZ)
+    for t, (h, i) in enumerate(zip(hpv, imu)):
+        expected = full.push(h, i)
+        parts.append(h, i)
+        if t % 3 == 0:
+            continue  # a sample nobody asks about, as a lost frame's filled one
+        first = parts.features({0, 2})
+        second = parts.features({1, 3, 4})
+        assert [first[k] is None for k in (1, 3, 4)] == [True] * 3
+        assert [second[k] is None for k in (0, 2)] == [True] * 2
+        for k, vector in enumerate(expected):
+            got = (first if k in (0, 2) else second)[k]
+            if vector is None:
+                assert got is None
+            else:
+                np.testing.assert_array_equal(got, vector)
+    assert expected[0] is not None, 'the 4 s windows filled'
+
+
 def test_spec_round_trip_and_validation():
     spec = FeatureSpec('window+imu', ('PL1', 'P0'), window_s=1.5)
     assert FeatureSpec.from_dict(spec.to_dict()) == spec
