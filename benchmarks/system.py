@@ -85,6 +85,9 @@ GOAL_GROWTH_MB_PER_H = 5.0
 QUOTA_PERIOD_US = 10_000
 #: Seconds after the first estimate before measuring (discovery, tare, caches).
 WARMUP_S = 5.0
+#: The board's state unless --state says otherwise: yaw 20 deg, the rest nominal (the
+#: default mixture's study expert answers).
+DEFAULT_BOARD_STATE = ('alpha=0.35',)
 #: Seconds at the end of a window whose frames may still be in flight.
 IN_FLIGHT_S = 1.0
 
@@ -170,12 +173,14 @@ def growth_mb_per_h(times_s, rss):
 
 
 def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0,
-             confine=None):
+             confine=None, board_state=DEFAULT_BOARD_STATE):
     """
     Run one follower at ``rate_hz`` for ``seconds`` of measurement; return its figures.
 
     ``confine({node name: pid})``, when given, is called once the nodes run (before the
-    board starts): the Pi-class run's pinning and quota.
+    board starts): the Pi-class run's pinning and quota. ``board_state`` is the relative
+    state the board simulates, ``NAME=VALUE`` strings in SI units (``virtual_stm32
+    --state``).
     """
     from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
     from lateral_line_estimator.offline.stack import FollowerStack
@@ -202,7 +207,8 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0,
                 raise RuntimeError(f'the nodes did not come up: {stack.failed()}')
             time.sleep(0.05)
         # A loaded host can take more than the default 10 s to start the board.
-        stack.start_board(['--state', 'alpha=0.35', '--rate-hz', str(rate_hz),
+        states = [option for value in board_state for option in ('--state', value)]
+        stack.start_board([*states, '--rate-hz', str(rate_hz),
                            '--lead-in-s', '3', '--send-log', str(send_log)], wait_s=60.0)
         processes = sample_processes(stack)
         while not poses:
@@ -516,6 +522,11 @@ def build_parser():
                         help='frame rate of the Pi-class run, Hz')
     parser.add_argument('--pi-slowdown', type=float, default=3.5,
                         help="how many times slower a Pi 4 core is than this host's")
+    parser.add_argument('--state', action='append', metavar='NAME=VALUE',
+                        help='relative state the board simulates, SI units, repeatable '
+                             f'(default: {" ".join(DEFAULT_BOARD_STATE)}); several states '
+                             'off nominal make the default mixture answer with its joint '
+                             'expert')
     parser.add_argument('--json', type=Path, help='also write the figures to this file')
     return parser
 
@@ -527,10 +538,12 @@ def main(argv=None):
     from lateral_line_estimator.offline.stack import ros_environment
 
     bundle = load_bundle(args.models)
+    board_state = tuple(args.state or DEFAULT_BOARD_STATE)
     os.environ.update({key: value for key, value in ros_environment(args.domain_id).items()
                        if key.startswith('ROS_')})
     print(f'bundle {bundle.path}: {" ".join(bundle.models)}; {psutil.cpu_count()} CPUs; '
-          f'load average {os.getloadavg()[0]:.2f}', flush=True)
+          f'load average {os.getloadavg()[0]:.2f}; board state {" ".join(board_state)}',
+          flush=True)
     jitter = timer_jitter()
     print('host timer jitter (a bare 100 Hz sleep loop, 10 s): late median '
           f"{jitter['median_ms']:.2f} ms, p99 {jitter['p99_ms']:.2f} ms, max "
@@ -545,7 +558,8 @@ def main(argv=None):
         for rate_hz in args.rates:
             print(f'{rate_hz:g} Hz for {args.seconds:g} s ...', flush=True)
             results.append(run_rate(rate_hz, args.seconds, bundle.path, args.domain_id,
-                                    Path(work_dir) / f'rate_{rate_hz:g}'))
+                                    Path(work_dir) / f'rate_{rate_hz:g}',
+                                    board_state=board_state))
         if args.pi_class:
             quota = CpuQuota(1.0 / args.pi_slowdown)
             reason = quota.available()
@@ -556,13 +570,14 @@ def main(argv=None):
                 try:
                     pi_row = run_rate(args.pi_rate_hz, args.seconds, bundle.path,
                                       args.domain_id, Path(work_dir) / 'pi_class',
-                                      confine=quota.confine)
+                                      confine=quota.confine, board_state=board_state)
                 finally:
                     quota.close()
         if args.minutes > 0:
             print(f'soak: {args.soak_rate_hz:g} Hz for {args.minutes:g} min ...', flush=True)
             soak = run_rate(args.soak_rate_hz, 60.0 * args.minutes, bundle.path,
-                            args.domain_id, Path(work_dir) / 'soak', soak_skip_s=60.0)
+                            args.domain_id, Path(work_dir) / 'soak', soak_skip_s=60.0,
+                            board_state=board_state)
     print_table(results + ([pi_row] if pi_row else []) + ([soak] if soak else []))
     if soak is not None:
         rss = soak['rss_growth_mb_per_h']

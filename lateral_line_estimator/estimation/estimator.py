@@ -288,6 +288,9 @@ class OnlineEstimator:
         self._gate_heads = None if not bundle.is_mixture else np.array(
             [name.startswith(GATE_PREFIX) for name in names])
         self._every_head = np.ones(len(names), dtype=bool)
+        # The heads that answered the last frame: a mixture forms their features with the
+        # gates', since the gates mostly choose the same experts again.
+        self._answered = np.zeros(len(names), dtype=bool)
         # Per head, the calibration from tree spread to published std (bundle's manifest).
         self._std_scale = np.array([model.uncertainty.scale for model in heads])
         self._std_floor = np.array([model.uncertainty.floor for model in heads])
@@ -444,14 +447,16 @@ class OnlineEstimator:
             # No usable IMU sample, nor a recent one to hold: no attitude either.
             missing |= self._needs_imu
         lost = self._too_many_filled()
-        # Non-finite features give NaN, unused. A mixture forms its gates' features and
-        # runs the gates first, then forms and runs only what the chosen experts need.
+        # Non-finite features give NaN, unused. A mixture forms the features of its gates
+        # and of the experts that answered the last frame, runs the gates, and forms the
+        # rest only when they chose another expert; then it runs the chosen experts alone.
         if self._gate_heads is None:
             joined, flags = self._features_and_flags(self._every_head, missing, lost)
             choices = dict.fromkeys(self.states, (0, EstimateFlag.NONE))
             means, tree_stds = self.predict(joined)
         else:
-            joined, flags = self._features_and_flags(self._gate_heads, missing, lost)
+            formed = self._gate_heads | self._answered
+            joined, flags = self._features_and_flags(formed, missing, lost)
             gate_means, _ = self.predict(joined, self._gate_heads)
             decided = {}
             choices = {state: self._choose_expert(state, gate_means, flags, decided,
@@ -459,7 +464,9 @@ class OnlineEstimator:
                        for state in self.states}
             needed = np.zeros(len(self.heads), dtype=bool)
             needed[[self._rows_of[state][expert] for state, (expert, _) in choices.items()]] = True
-            joined, flags = self._features_and_flags(needed | self._gate_heads, missing, lost)
+            if (needed & ~formed).any():
+                joined, flags = self._features_and_flags(formed | needed, missing, lost)
+            self._answered = needed
             means, tree_stds = self.predict(joined, needed)
         stds = np.sqrt(np.square(self._std_scale * tree_stds) + np.square(self._std_floor))
         estimates = {}

@@ -172,13 +172,13 @@ def formation_then_nominal_frames(bundle, seconds=(6.0, 8.0), seed=6):
 
 
 def test_a_hold_time_keeps_the_joint_expert_answering_after_the_gate_turns(mixture, tmp_path):
-    mixed, _, joint, _, _ = mixture
+    mixed, study, joint, _, _ = mixture
     held = edited_copy(mixed, tmp_path, lambda m: m['gates']['alpha'].update(
         hold_s={'joint': 2.0}))
     assert load_bundle(held).models['alpha'].gate.hold_s == {'joint': 2.0}
     frames = formation_then_nominal_frames(load_bundle(mixed))
-    (_, free), (values, kept), (from_joint, _) = (alpha_values(path, frames)
-                                                  for path in (mixed, held, joint))
+    (_, free), (values, kept), (from_joint, _), (from_study, _) = (
+        alpha_values(path, frames) for path in (mixed, held, joint, study))
     rate_hz = load_bundle(mixed).pretreatment.rate_hz
     # Where the gate alone picks joint, the held mixture does too.
     assert (kept[free == 'joint'] == 'joint').all()
@@ -187,8 +187,13 @@ def test_a_hold_time_keeps_the_joint_expert_answering_after_the_gate_turns(mixtu
     assert (free[last_joint + 1:] == 'study').all()
     assert (kept[last_joint + 1:last_joint + 1 + int(2.0 * rate_hz)] == 'joint').all()
     assert kept[-1] == 'study'
+    # Each expert's answers are its own bundle's, also on the frames where the gate turns
+    # to it (the estimator forms an expert's features only once the gate has chosen it).
     rows = kept == 'joint'
     np.testing.assert_allclose(values[rows], from_joint[rows])
+    rows = kept == 'study'
+    assert rows[last_joint + 1:].sum() > 0
+    np.testing.assert_allclose(values[rows], from_study[rows])
 
 
 def test_mix_writes_the_hold_times_it_is_given(mixture, tmp_path, capsys):
