@@ -313,8 +313,8 @@ class OnlineEstimator:
         self.filled_samples = 0
         #: IMU samples withheld as not usable (their place held by the last usable one).
         self.imu_withheld = 0
-        #: The features (k,) each head was given in the last update (NaN when none: warming
-        #: up, or a mixture's expert that did not answer, whose features are not formed).
+        #: The features (k,) each head was given in the last update (NaN where none were
+        #: formed: warming up, or a mixture's expert neither chosen nor expected).
         self.last_features = dict(zip(self.heads, self._no_features))
         if tare_at_start:
             self.request_tare()
