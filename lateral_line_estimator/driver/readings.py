@@ -10,12 +10,12 @@ A frame whose status, sequence number or time the protocol cannot carry is refus
 whole (``ValueError``).
 """
 
-from dataclasses import dataclass
 import math
+import numbers
+from typing import NamedTuple, Tuple
 
 from lateral_line_estimator.driver.protocol import frame_problem, IMU_INVALID_BIT
 from lateral_line_estimator.layout import SENSORS
-import numpy as np
 
 #: The MS5803-01BA's measuring range (10 to 1300 mbar), Pa.
 PRESSURE_RANGE_PA = (1000.0, 130000.0)
@@ -30,33 +30,35 @@ ACCEL_NORM_RANGE_MPS2 = (4.9, 19.6)
 #: White-noise variance of one reading at the highest oversampling ratio (OSR 4096,
 #: about 1.2 Pa RMS), Pa^2; the driver's default per-sensor variance.
 DEFAULT_PRESSURE_VARIANCE_PA2 = 1.2 ** 2
-_SENSOR_BITS = 1 << np.arange(len(SENSORS))
+_N_SENSORS = len(SENSORS)
 
 
-@dataclass(frozen=True)
-class Readings:
+class Readings(NamedTuple):
     """
     One frame ready for publishing, SI units.
 
-    Arrays over sensors follow ``layout.SENSORS``. ``pressure_valid`` is False where
+    Tuples over sensors follow ``layout.SENSORS``. ``pressure_valid`` is False where
     ``board_flagged`` (status bit set), ``out_of_range`` (pressure outside
     ``PRESSURE_RANGE_PA``, temperature outside ``TEMPERATURE_RANGE_C``, or either not
     finite) or ``stuck`` (see :class:`StuckSensorDetector`) holds. ``imu_valid`` is
     False when ``imu_board_flagged`` (status bit 9) or ``imu_out_of_range`` (a value
     not finite, or the acceleration's norm outside ``ACCEL_NORM_RANGE_MPS2``) holds.
+    Plain tuples of floats and bools, not arrays: the driver makes one per frame, and
+    for nine values numpy's per-call cost was most of the conversion's (280 against
+    110 us a frame at 50 Hz on the test host, issue 16).
     """
 
     seq: int
     mcu_time_us: int
-    pressure_pa: np.ndarray
-    pressure_valid: np.ndarray
-    board_flagged: np.ndarray
-    out_of_range: np.ndarray
-    stuck: np.ndarray
-    pressure_variance_pa2: np.ndarray
-    temperature_c: np.ndarray
-    accel_mps2: np.ndarray
-    gyro_radps: np.ndarray
+    pressure_pa: Tuple[float, ...]
+    pressure_valid: Tuple[bool, ...]
+    board_flagged: Tuple[bool, ...]
+    out_of_range: Tuple[bool, ...]
+    stuck: Tuple[bool, ...]
+    pressure_variance_pa2: Tuple[float, ...]
+    temperature_c: Tuple[float, ...]
+    accel_mps2: Tuple[float, float, float]
+    gyro_radps: Tuple[float, float, float]
     imu_valid: bool
     imu_board_flagged: bool = False
     imu_out_of_range: bool = False
@@ -64,7 +66,7 @@ class Readings:
     @property
     def all_valid(self):
         """Return True if all nine pressures are valid."""
-        return bool(self.pressure_valid.all())
+        return all(self.pressure_valid)
 
 
 class StuckSensorDetector:
@@ -80,21 +82,22 @@ class StuckSensorDetector:
         if frames < 2:
             raise ValueError(f'stuck detection needs at least 2 frames, got {frames}')
         self.frames = int(frames)
-        self._last = np.full(len(SENSORS), np.nan)
-        self._repeats = np.zeros(len(SENSORS), dtype=int)
+        self.reset()
 
     def reset(self):
         """Forget the history (after a reconnect)."""
-        self._last[:] = np.nan
-        self._repeats[:] = 0
+        self._last = (math.nan,) * _N_SENSORS
+        self._repeats = [0] * _N_SENSORS
 
     def update(self, pressure_pa):
-        """Add one frame's pressures (Pa); return the (9,) bool mask of stuck sensors."""
-        changed = pressure_pa != self._last  # NaN never equals: never stuck, out of range
-        self._repeats += 1
-        self._repeats[changed] = 1
-        self._last[:] = pressure_pa
-        return self._repeats >= self.frames
+        """Add one frame's pressures (Pa); return the (9,) tuple of bools, True if stuck."""
+        repeats = self._repeats
+        # NaN never equals itself: a non-finite reading never counts as stuck.
+        for index, (value, last) in enumerate(zip(pressure_pa, self._last)):
+            repeats[index] = repeats[index] + 1 if value == last else 1
+        self._last = tuple(pressure_pa)
+        frames = self.frames
+        return tuple(count >= frames for count in repeats)
 
 
 def readings_from_frame(frame, variance_pa2=DEFAULT_PRESSURE_VARIANCE_PA2,
@@ -102,7 +105,7 @@ def readings_from_frame(frame, variance_pa2=DEFAULT_PRESSURE_VARIANCE_PA2,
     """
     Return the :class:`Readings` of a parsed ``protocol.Frame``.
 
-    ``variance_pa2`` is the per-sensor pressure variance (scalar or (9,), Pa^2);
+    ``variance_pa2`` is the per-sensor pressure variance (a number or nine, Pa^2);
     ``stuck_detector`` (a :class:`StuckSensorDetector`, updated here) adds stuck
     detection, which needs the frames in order. A frame whose sequence number, time or
     status the protocol cannot carry (``protocol.frame_problem``: a status of 10**30, a
@@ -112,31 +115,32 @@ def readings_from_frame(frame, variance_pa2=DEFAULT_PRESSURE_VARIANCE_PA2,
     problem = frame_problem(frame, measurements=False)
     if problem:
         raise ValueError(f'frame refused: {problem}')
-    pressure = np.array(frame.pressure_pa, dtype=float)
-    temperature = np.array(frame.temperature_c, dtype=float)
-    flagged = (frame.status & _SENSOR_BITS) != 0
-    # NaN fails both comparisons, so a non-finite reading is out of range too.
-    out_of_range = ~((pressure >= PRESSURE_RANGE_PA[0]) & (pressure <= PRESSURE_RANGE_PA[1])
-                     & (temperature >= TEMPERATURE_RANGE_C[0])
-                     & (temperature <= TEMPERATURE_RANGE_C[1]))
-    if stuck_detector is None:
-        stuck = np.zeros(len(SENSORS), dtype=bool)
+    pressure = tuple(float(value) for value in frame.pressure_pa)
+    temperature = tuple(float(value) for value in frame.temperature_c)
+    status = frame.status
+    flagged = tuple(bool(status >> index & 1) for index in range(_N_SENSORS))
+    (pressure_low, pressure_high), (temperature_low, temperature_high) = (
+        PRESSURE_RANGE_PA, TEMPERATURE_RANGE_C)
+    # NaN fails every comparison, so a non-finite reading is out of range too.
+    out_of_range = tuple(not (pressure_low <= value <= pressure_high
+                              and temperature_low <= degrees <= temperature_high)
+                         for value, degrees in zip(pressure, temperature))
+    stuck = ((False,) * _N_SENSORS if stuck_detector is None
+             else stuck_detector.update(pressure))
+    if isinstance(variance_pa2, numbers.Real):
+        variance = (float(variance_pa2),) * _N_SENSORS
     else:
-        stuck = stuck_detector.update(pressure)
-    variance = np.asarray(variance_pa2, dtype=float)
-    if variance.shape != pressure.shape:
-        variance = np.full(pressure.shape, variance)
-    accel = np.array(frame.accel_mps2, dtype=float)
-    gyro = np.array(frame.gyro_radps, dtype=float)
-    imu_flagged = bool(frame.status & IMU_INVALID_BIT)
-    imu_out_of_range = not (accel_norm_plausible(accel) and np.isfinite(gyro).all())
-    return Readings(
-        seq=frame.seq, mcu_time_us=frame.mcu_time_us, pressure_pa=pressure,
-        pressure_valid=~(flagged | out_of_range | stuck), board_flagged=flagged,
-        out_of_range=out_of_range, stuck=stuck, pressure_variance_pa2=variance,
-        temperature_c=temperature, accel_mps2=accel, gyro_radps=gyro,
-        imu_valid=not (imu_flagged or imu_out_of_range), imu_board_flagged=imu_flagged,
-        imu_out_of_range=imu_out_of_range)
+        variance = tuple(float(value) for value in variance_pa2)
+    accel = tuple(float(value) for value in frame.accel_mps2)
+    gyro = tuple(float(value) for value in frame.gyro_radps)
+    imu_flagged = bool(status & IMU_INVALID_BIT)
+    imu_out_of_range = not (accel_norm_plausible(accel)
+                            and all(math.isfinite(value) for value in gyro))
+    valid = tuple(not (board or outside or frozen)
+                  for board, outside, frozen in zip(flagged, out_of_range, stuck))
+    return Readings(frame.seq, frame.mcu_time_us, pressure, valid, flagged, out_of_range,
+                    stuck, variance, temperature, accel, gyro,
+                    not (imu_flagged or imu_out_of_range), imu_flagged, imu_out_of_range)
 
 
 def accel_norm_plausible(accel_mps2):

@@ -119,7 +119,7 @@ class SerialLink:
         self._parser = make_parser(settings.frame_format)
         self._stuck = StuckSensorDetector(settings.stuck_frames)
         self._smoother = StampSmoother(settings.max_clock_drift_ppm)
-        self._variance = np.asarray(settings.pressure_variance_pa2, dtype=float)
+        self._variance = tuple(float(value) for value in settings.pressure_variance_pa2)
         self._lock = threading.Lock()
         # Held while a callback runs; ``_closed`` under it means no callback may start.
         self._callback_lock = threading.Lock()
@@ -136,9 +136,9 @@ class SerialLink:
         self._last_error_log = -math.inf
         self._last_stamp_ns = 0
         self._last_frame_monotonic = None
-        self._withheld = {reason: np.zeros(len(SENSORS), dtype=np.int64)
+        self._withheld = {reason: [0] * len(SENSORS)
                           for reason in ('board_flagged', 'out_of_range', 'stuck')}
-        self._stuck_now = np.zeros(len(SENSORS), dtype=bool)
+        self._stuck_now = (False,) * len(SENSORS)
         self._imu_invalid = 0
         self._imu_withheld = dict.fromkeys(('board_flagged', 'out_of_range'), 0)
 
@@ -200,7 +200,7 @@ class SerialLink:
                    for reason, count in self._imu_withheld.items()},
                 'stuck_now': tuple(name for name, stuck in zip(SENSORS, self._stuck_now)
                                    if stuck),
-                **{f'withheld_{reason}': dict(zip(SENSORS, counts.tolist()))
+                **{f'withheld_{reason}': dict(zip(SENSORS, counts))
                    for reason, counts in self._withheld.items()},
             }
 
@@ -285,7 +285,7 @@ class SerialLink:
             self._serial = port
             self._parser.reset()
             self._stuck.reset()
-            self._stuck_now[:] = False
+            self._stuck_now = (False,) * len(SENSORS)
             self._smoother.reset()
             self._state, self._port_error = PORT_OPEN, ''
             self._opened += 1
@@ -313,7 +313,8 @@ class SerialLink:
         with self._lock:
             readings = readings_from_frame(frame, self._variance, self._stuck)
             for reason, counts in self._withheld.items():
-                counts += getattr(readings, reason)
+                for index, withheld in enumerate(getattr(readings, reason)):
+                    counts[index] += withheld
             self._stuck_now = readings.stuck
             self._imu_invalid += not readings.imu_valid
             self._imu_withheld['board_flagged'] += readings.imu_board_flagged

@@ -44,9 +44,8 @@ class DriverMessages:
 
     def frame(self, readings, stamp):
         """Return the whole-frame PointCloud2 (``nodes.frame_message``): every frame has one."""
-        return self._frame.fill(stamp, readings.pressure_pa.tolist(),
-                                readings.pressure_valid.tolist(), readings.accel_mps2.tolist(),
-                                readings.gyro_radps.tolist(), readings.imu_valid)
+        return self._frame.fill(stamp, readings.pressure_pa, readings.pressure_valid,
+                                readings.accel_mps2, readings.gyro_radps, readings.imu_valid)
 
     def pressure(self, readings, stamp, index):
         """Return sensor ``index``'s FluidPressure (Pa), or None if it is not valid."""
@@ -54,15 +53,15 @@ class DriverMessages:
             return None
         message = self._pressures[index]
         message.header.stamp = stamp
-        message.fluid_pressure = float(readings.pressure_pa[index])
-        message.variance = float(readings.pressure_variance_pa2[index])
+        message.fluid_pressure = readings.pressure_pa[index]
+        message.variance = readings.pressure_variance_pa2[index]
         return message
 
     def pressure_array(self, readings):
         """Return the Float64MultiArray of the nine pressures (Pa), or None if any is invalid."""
         if not readings.all_valid:
             return None
-        self._array.data = readings.pressure_pa.tolist()
+        self._array.data = list(readings.pressure_pa)
         return self._array
 
     def imu(self, readings, stamp):
@@ -72,6 +71,6 @@ class DriverMessages:
         message = self._imu
         message.header.stamp = stamp
         accel, gyro = message.linear_acceleration, message.angular_velocity
-        accel.x, accel.y, accel.z = readings.accel_mps2.tolist()
-        gyro.x, gyro.y, gyro.z = readings.gyro_radps.tolist()
+        accel.x, accel.y, accel.z = readings.accel_mps2
+        gyro.x, gyro.y, gyro.z = readings.gyro_radps
         return message

@@ -114,8 +114,8 @@ def sensor_messages(readings, stamp_ns, frame_id_prefix=FRAME_ID_PREFIX,
         if readings.pressure_valid[index]:
             messages.append((PRESSURE_TOPICS[sensor], types['sensor_msgs/msg/FluidPressure'](
                 header=_header(stamp_ns, frame_id_prefix + leaf),
-                fluid_pressure=float(readings.pressure_pa[index]),
-                variance=float(readings.pressure_variance_pa2[index]))))
+                fluid_pressure=readings.pressure_pa[index],
+                variance=readings.pressure_variance_pa2[index])))
     if readings.imu_valid:
         vector = types['geometry_msgs/msg/Vector3']
         orientation_covariance = np.zeros(9)
@@ -124,9 +124,9 @@ def sensor_messages(readings, stamp_ns, frame_id_prefix=FRAME_ID_PREFIX,
             header=_header(stamp_ns, imu_frame_id),
             orientation=types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0),
             orientation_covariance=orientation_covariance,
-            angular_velocity=vector(*(float(v) for v in readings.gyro_radps)),
+            angular_velocity=vector(*readings.gyro_radps),
             angular_velocity_covariance=np.zeros(9),
-            linear_acceleration=vector(*(float(v) for v in readings.accel_mps2)),
+            linear_acceleration=vector(*readings.accel_mps2),
             linear_acceleration_covariance=np.zeros(9))))
     return messages
 
@@ -206,7 +206,7 @@ def record_bag(path, schedule, settings=RecordSettings(), progress=None):
                 break
             (frame,) = parser.feed(encode_binary(sent))
             readings = readings_from_frame(frame, DEFAULT_PRESSURE_VARIANCE_PA2, stuck)
-            withheld += int((~readings.pressure_valid).sum())
+            withheld += readings.pressure_valid.count(False)
             receive_ns = settings.start_time_ns + round(row * 1e9 / settings.rate_hz) \
                 + latency_ns
             stamp_ns = smoother.stamp(receive_ns, frame.mcu_time_us)
