@@ -42,6 +42,7 @@ from lateral_line_estimator.nodes.estimate_messages import (relative_estimates_m
                                                             relative_pose_message,
                                                             relative_states_message)
 from lateral_line_estimator.nodes.frame_message import decode_frame, FRAME_TOPIC, FrameError
+from lateral_line_estimator.nodes.matched_publisher import MatchedPublisher
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node
 from lateral_line_estimator.paths import default_models_dir
@@ -72,7 +73,7 @@ def stamp_ns(header):
 
 
 class _Output:
-    """One estimate topic: its publisher, its message builder and the message it refills."""
+    """One estimate topic: its MatchedPublisher, its message builder and the message it refills."""
 
     def __init__(self, publisher, build):
         self.publisher = publisher
@@ -104,19 +105,18 @@ class EstimatorNode(Node):
         # Monotonic times (s) of the last frame and of the last "no frames" estimate.
         self._last_frame_s = None
         self._last_lost_s = None
-        self._pose_publisher = self.create_publisher(
-            PoseWithCovarianceStamped, 'relative_pose', 10)
-        self._estimates_publisher = self.create_publisher(PointCloud2, 'relative_estimates', 10)
+        pose_publisher = MatchedPublisher(self, PoseWithCovarianceStamped, 'relative_pose', 10)
+        estimates_publisher = MatchedPublisher(self, PointCloud2, 'relative_estimates', 10)
         # Deprecated (no stamp, no flags): kept for one release next to relative_estimates.
-        self._states_publisher = self.create_publisher(Float64MultiArray, 'relative_states', 10)
+        states_publisher = MatchedPublisher(self, Float64MultiArray, 'relative_states', 10)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                             10)
         self._outputs = [
-            _Output(self._estimates_publisher, lambda estimate_set, message:
+            _Output(estimates_publisher, lambda estimate_set, message:
                     relative_estimates_message(estimate_set, self.frame_id, message)),
-            _Output(self._pose_publisher, lambda estimate_set, message:
+            _Output(pose_publisher, lambda estimate_set, message:
                     relative_pose_message(estimate_set, self.frame_id, message)),
-            _Output(self._states_publisher, relative_states_message)]
+            _Output(states_publisher, relative_states_message)]
         if self.input_topics == 'frame':
             self.create_subscription(PointCloud2, FRAME_TOPIC, self._on_frame, SENSOR_QOS)
             sync_period_s = settings.max_gap_s / WATCHDOG_CHECKS_PER_GAP
@@ -219,7 +219,7 @@ class EstimatorNode(Node):
     def _publish(self, estimate_set):
         # A message no subscriber has matched reaches nobody: skip building and writing it.
         for output in self._outputs:
-            if output.publisher.get_subscription_count():
+            if output.publisher.subscriptions:
                 output.message = output.build(estimate_set, output.message)
                 output.publisher.publish(output.message)
 

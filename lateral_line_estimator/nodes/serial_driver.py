@@ -14,8 +14,8 @@ named by the node's full name). docs/driver.md describes it all.
 
 The whole frame goes out first (the estimator's latency), then the per-sensor topics;
 each topic only while it has a subscriber: a message nobody has matched reaches nobody, and
-skipping it saves its conversion and write (``get_subscription_count`` costs about a
-tenth of a publication).
+skipping it saves its conversion and write. Whether a topic has one comes from its
+publication-matched events (``nodes.matched_publisher``), not from asking every frame.
 """
 
 import sys
@@ -31,6 +31,7 @@ from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTICS_TOPIC
 from lateral_line_estimator.nodes.driver_messages import DriverMessages
 from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC
+from lateral_line_estimator.nodes.matched_publisher import MatchedPublisher
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node
 import rclpy
@@ -89,15 +90,15 @@ class SerialDriverNode(Node):
         self._messages = DriverMessages(value['frame_id_prefix'], value['imu_frame_id'])
         # REP-2003: a sensor driver publishes with the system default (reliable) profile;
         # each subscriber picks its own (the estimator: sensor data, best effort).
-        self._frame_publisher = self.create_publisher(PointCloud2, FRAME_TOPIC,
-                                                      qos_profile_system_default)
+        self._frame_publisher = MatchedPublisher(self, PointCloud2, FRAME_TOPIC,
+                                                 qos_profile_system_default)
         self._pressure_publishers = [
-            self.create_publisher(FluidPressure, f'pressure/{leaf}', qos_profile_system_default)
+            MatchedPublisher(self, FluidPressure, f'pressure/{leaf}', qos_profile_system_default)
             for leaf in SENSOR_TOPICS]
-        self._array_publisher = self.create_publisher(Float64MultiArray, 'pressure/array',
-                                                      qos_profile_system_default)
-        self._imu_publisher = self.create_publisher(Imu, 'imu/data_raw',
-                                                    qos_profile_system_default)
+        self._array_publisher = MatchedPublisher(self, Float64MultiArray, 'pressure/array',
+                                                 qos_profile_system_default)
+        self._imu_publisher = MatchedPublisher(self, Imu, 'imu/data_raw',
+                                               qos_profile_system_default)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                             10)
         self._previous = None
@@ -130,14 +131,14 @@ class SerialDriverNode(Node):
         # A message is filled only for a topic with a subscriber: on the robot the
         # estimator reads the frame topic alone, and filling the ten others every frame
         # cost 80 us of cold CPU per frame on the test host.
-        if self._frame_publisher.get_subscription_count():
+        if self._frame_publisher.subscriptions:
             self._frame_publisher.publish(self._messages.frame(readings, stamp))
         for index, publisher in enumerate(self._pressure_publishers):
-            if publisher.get_subscription_count():
+            if publisher.subscriptions:
                 _publish_unless_none(publisher, self._messages.pressure(readings, stamp, index))
-        if self._array_publisher.get_subscription_count():
+        if self._array_publisher.subscriptions:
             _publish_unless_none(self._array_publisher, self._messages.pressure_array(readings))
-        if self._imu_publisher.get_subscription_count():
+        if self._imu_publisher.subscriptions:
             _publish_unless_none(self._imu_publisher, self._messages.imu(readings, stamp))
 
     def _publish_diagnostics(self):

@@ -36,11 +36,11 @@ def test_the_driver_publishes_each_frame_whole_with_the_per_sensor_stamp_and_val
     master, path = open_pty()
     collector = graph.collector()
     frames_received = []
-    subscription = side_node(graph, 'frames').create_subscription(
+    side_node(graph, 'frames').create_subscription(
         PointCloud2, FRAME_TOPIC, frames_received.append, SUBSCRIBER_QOS)
     driver = graph.driver(port=path, frame_id_prefix='ll/', diagnostics_period_s=0.2)
     assert wait_for(lambda: connected(driver, collector)
-                    and subscription.get_publisher_count() > 0)
+                    and driver._frame_publisher.subscriptions > 0)
     frames = frames_with_faults()  # PL3 flagged at 10, P0 out of range at 20, IMU at 30
     for frame in frames:
         os.write(master, encode(frame))
@@ -103,8 +103,9 @@ def test_estimates_on_the_frame_input_equal_those_on_the_per_sensor_topics(graph
             PointCloud2, f'{input_topics}/relative_estimates', collected[input_topics].append,
             1000)
     assert wait_for(lambda: connected(driver, collector) and all(
-        publisher.get_subscription_count() > 0 for publisher in (
-            driver._frame_publisher, *driver._pressure_publishers, driver._imu_publisher)))
+        publisher.subscriptions > 0 for publisher in (
+            driver._frame_publisher, *[estimator._outputs[0].publisher
+                                       for estimator in estimators.values()])))
     frames = board_frames(simulate(NOMINAL.replace(alpha=YAW), 200, seed=43), RATE_HZ)
     # The board flags PR2 for 8 frames (held for 5, then withheld) and the IMU for 3.
     flagged = set(range(TARE_SAMPLES + 60, TARE_SAMPLES + 68))

@@ -134,8 +134,12 @@ def wait_for(condition, timeout_s=10.0):
 
 
 def connected(driver, collector):
+    """Return True once the port is open and the driver knows the collector listens."""
+    # The driver publishes a topic once its matched event has run, which may come after
+    # the collector's subscriptions see the publisher.
     return driver.link.status()['port_state'] == 'open' and collector.matched() and all(
-        publisher.get_subscription_count() > 0 for publisher in driver._pressure_publishers)
+        publisher.subscriptions > 0 for publisher in (
+            *driver._pressure_publishers, driver._array_publisher, driver._imu_publisher))
 
 
 class EstimateCollector:
