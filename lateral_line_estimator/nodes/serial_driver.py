@@ -21,6 +21,7 @@ publication-matched events (``nodes.matched_publisher``), not from asking every 
 import sys
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from lateral_line_estimator.driver.readings import DEFAULT_PRESSURE_VARIANCE_PA2
 from lateral_line_estimator.driver.serial_link import (BAUD_RATE_BOUNDS, CLOCK_DRIFT_PPM_BOUNDS,
@@ -34,10 +35,8 @@ from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC
 from lateral_line_estimator.nodes.matched_publisher import MatchedPublisher
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import qos_profile_system_default
-import rclpy.time
 from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_msgs.msg import Float64MultiArray
 
@@ -102,16 +101,17 @@ class SerialDriverNode(Node):
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                             10)
         self._previous = None
-        self.link = SerialLink(settings, self._publish, clock_ns=self._now_ns, log=self._log)
+        # The clock's own handle: its time (the ROS clock, sim time included) without
+        # the rclpy Time object now() builds, which cost 70 us a frame at 50 Hz here.
+        clock = self.get_clock().handle
+        self.link = SerialLink(settings, self._publish,
+                               clock_ns=lambda: clock.get_now().nanoseconds, log=self._log)
         self._diagnostics_timer = self.create_timer(value['diagnostics_period_s'],
                                                     self._publish_diagnostics)
         self.link.start()
 
     def _set_diagnostics_period(self, period_s):
         self._diagnostics_timer.timer_period_ns = int(round(period_s * 1e9))
-
-    def _now_ns(self):
-        return self.get_clock().now().nanoseconds
 
     def _log(self, level, text):
         # One call site per severity: rclpy refuses a severity change at one call site.
@@ -127,7 +127,7 @@ class SerialDriverNode(Node):
         """Publish one frame: called from the link's reader thread."""
         if not self.context.ok():
             return
-        stamp = rclpy.time.Time(nanoseconds=stamp_ns).to_msg()
+        stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
         # A message is filled only for a topic with a subscriber: on the robot the
         # estimator reads the frame topic alone, and filling the ten others every frame
         # cost 80 us of cold CPU per frame on the test host.
