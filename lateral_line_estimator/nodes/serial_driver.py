@@ -31,6 +31,7 @@ from lateral_line_estimator.driver.serial_link import (BAUD_RATE_BOUNDS, CLOCK_D
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTICS_TOPIC
 from lateral_line_estimator.nodes.driver_messages import DriverMessages
+from lateral_line_estimator.nodes.estimate_messages import stamp_to_time
 from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC
 from lateral_line_estimator.nodes.matched_publisher import MatchedPublisher
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
@@ -127,7 +128,7 @@ class SerialDriverNode(Node):
         """Publish one frame: called from the link's reader thread."""
         if not self.context.ok():
             return
-        stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        stamp = stamp_to_time(stamp_ns, Time())
         # A message is filled only for a topic with a subscriber: on the robot the
         # estimator reads the frame topic alone, and filling the ten others every frame
         # cost 80 us of cold CPU per frame on the test host.
