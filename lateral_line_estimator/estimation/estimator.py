@@ -279,12 +279,12 @@ class OnlineEstimator:
         #: every head's features laid end to end in :attr:`heads` order
         #: (:attr:`feature_slices`; NaN where a head has none, its output then ignored),
         #: ``needed`` the heads to evaluate (:class:`ForestGroups`: a mixture's experts
-        #: and gates are groups, so only the chosen expert runs). The bench replaces it
-        #: with scikit-learn's.
+        #: are groups that share the gates, so the gates and one expert run in one
+        #: loop). The bench replaces it with scikit-learn's.
         group_of = {expert: index for index, expert in enumerate(bundle.experts)}
         self.predict = ForestGroups(
             {name: model.forest for name, model in self.heads.items()},
-            [group_of.get(name.split('/')[0], len(group_of)) for name in names])
+            [group_of.get(name.split('/')[0]) for name in names])
         self._gate_heads = None if not bundle.is_mixture else np.array(
             [name.startswith(GATE_PREFIX) for name in names])
         self._every_head = np.ones(len(names), dtype=bool)
@@ -448,8 +448,8 @@ class OnlineEstimator:
             missing |= self._needs_imu
         lost = self._too_many_filled()
         # Non-finite features give NaN, unused. A mixture forms the features of its gates
-        # and of the experts that answered the last frame, runs the gates, and forms the
-        # rest only when they chose another expert; then it runs the chosen experts alone.
+        # and of the experts that answered the last frame and runs them together; only
+        # when the gates chose another expert does it form and run that one too.
         if self._gate_heads is None:
             joined, flags = self._features_and_flags(self._every_head, missing, lost)
             choices = dict.fromkeys(self.states, (0, EstimateFlag.NONE))
@@ -457,17 +457,20 @@ class OnlineEstimator:
         else:
             formed = self._gate_heads | self._answered
             joined, flags = self._features_and_flags(formed, missing, lost)
-            gate_means, _ = self.predict(joined, self._gate_heads)
+            means, tree_stds = self.predict(joined, formed)
             decided = {}
-            choices = {state: self._choose_expert(state, gate_means, flags, decided,
+            choices = {state: self._choose_expert(state, means, flags, decided,
                                                   frame.stamp_ns)
                        for state in self.states}
             needed = np.zeros(len(self.heads), dtype=bool)
             needed[[self._rows_of[state][expert] for state, (expert, _) in choices.items()]] = True
-            if (needed & ~formed).any():
+            turned = needed & ~formed
+            if turned.any():
                 joined, flags = self._features_and_flags(formed | needed, missing, lost)
+                more_means, more_stds = self.predict(joined, turned)
+                means = np.where(turned, more_means, means)
+                tree_stds = np.where(turned, more_stds, tree_stds)
             self._answered = needed
-            means, tree_stds = self.predict(joined, needed)
         stds = np.sqrt(np.square(self._std_scale * tree_stds) + np.square(self._std_floor))
         estimates = {}
         for state in self.states:

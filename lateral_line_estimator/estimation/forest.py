@@ -352,42 +352,55 @@ class ForestGroups:
     Named forests in groups, a group evaluated only when one of its forests is needed.
 
     ``forests`` maps names to forests in input order, as :class:`ForestSet` takes them;
-    ``groups`` gives each forest's group, the groups consecutive (``[0, 0, 1, 1, 2]``).
-    Each group is one :class:`ForestSet` over its block of the input vector. A mixture
-    bundle's estimator asks for its gates first and then for the chosen expert alone,
-    so the other expert's trees are never walked.
+    ``groups`` gives each forest's group, the groups consecutive (``[0, 0, 1, 1]``), or
+    None for a shared forest, which every group carries. Each group is one
+    :class:`ForestSet` over its forests and the shared ones, so the shared forests are
+    walked in the same level loop as whichever group runs (with no group at all, one set
+    holds every forest). A mixture bundle's estimator shares its gates and asks per frame
+    for them and for the expert that answered the last frame, one loop; the other
+    expert's trees are walked only when the gate turns to it.
     """
 
     def __init__(self, forests: Mapping[str, PackedForest], groups):
         names = list(forests)
         groups = list(groups)
-        if len(groups) != len(names) or groups != sorted(groups):
-            raise ValueError(f'groups must give each of the {len(names)} forests a group, '
-                             f'in non-decreasing order; got {groups}')
+        grouped = [group for group in groups if group is not None]
+        if len(groups) != len(names) or grouped != sorted(grouped):
+            raise ValueError(f'groups must give each of the {len(names)} forests a group or '
+                             f'None, the groups in non-decreasing order; got {groups}')
         self.n_forests = len(names)
+        widths = [forests[name].n_features for name in names]
+        starts = np.cumsum([0] + widths)
+        self.n_inputs = int(starts[-1])
+        shared = [row for row, group in enumerate(groups) if group is None]
         self._sets = []
-        start_forest = start_input = 0
-        for group in dict.fromkeys(groups):
-            members = [name for name, g in zip(names, groups) if g == group]
-            forest_set = ForestSet({name: forests[name] for name in members})
-            inputs = sum(forests[name].n_features for name in members)
-            self._sets.append((forest_set, slice(start_forest, start_forest + len(members)),
-                               slice(start_input, start_input + inputs)))
-            start_forest += len(members)
-            start_input += inputs
-        self.n_inputs = start_input
+        for group in dict.fromkeys(grouped) or [None]:
+            # The group's own forests decide that it runs; without groups, all are its own.
+            own = [row for row, given in enumerate(groups)
+                   if given is not None and given == group] or shared
+            rows = own + [row for row in shared if row not in own]
+            deciding = np.zeros(self.n_forests, dtype=bool)
+            deciding[own] = True
+            columns = np.concatenate([np.arange(starts[row], starts[row + 1]) for row in rows])
+            forest_set = ForestSet({names[row]: forests[names[row]] for row in rows})
+            self._sets.append((forest_set, np.array(rows), columns, deciding))
 
     def __call__(self, inputs, needed=None):
         """
         Return (mean, std) per forest, each (n_forests,), for one input vector.
 
-        ``needed`` (n_forests,) bool selects the forests whose group is evaluated (None:
-        all); the others' entries are NaN, as are those of a forest given non-finite input.
+        ``needed`` (n_forests,) bool selects the forests to evaluate (None: all): every
+        group holding one of them runs, and when only shared forests are needed, the
+        first group. Entries of forests not evaluated are NaN, as are those of a forest
+        given non-finite input.
         """
         if np.shape(inputs) != (self.n_inputs,):
             raise ValueError(f'expected ({self.n_inputs},) inputs, got shape {np.shape(inputs)}')
+        needed = np.ones(self.n_forests, dtype=bool) if needed is None else needed
         mean, std = np.full(self.n_forests, np.nan), np.full(self.n_forests, np.nan)
-        for forest_set, rows, columns in self._sets:
-            if needed is None or np.any(needed[rows]):
-                mean[rows], std[rows] = forest_set.predict_vector(inputs[columns])
+        running = [entry for entry in self._sets if np.any(needed & entry[3])]
+        if not running and np.any(needed):
+            running = self._sets[:1]  # only shared forests are needed: any group has them
+        for forest_set, rows, columns, _ in running:
+            mean[rows], std[rows] = forest_set.predict_vector(inputs[columns])
         return mean, std

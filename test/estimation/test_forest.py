@@ -170,6 +170,28 @@ def test_forest_groups_evaluate_only_the_groups_asked_for(forests):
         groups(inputs[:-1])
 
 
+def test_shared_forests_run_with_whichever_group_runs(forests):
+    packed = {name: pack_sklearn(model) for name, (model, _) in forests.items()}
+    inputs = np.concatenate([X[7] for _, X in forests.values()])
+    together = ForestSet(packed).predict_vector(inputs)
+    # The second forest is shared, like a mixture's gate between two experts.
+    groups = ForestGroups(packed, [0, None, 1, 1])
+    np.testing.assert_array_equal(groups(inputs), together)
+    for needed, evaluated in (([False, True, False, False], [True, True, False, False]),
+                              ([True, True, False, False], [True, True, False, False]),
+                              ([False, True, True, False], [False, True, True, True]),
+                              ([False, False, False, True], [False, True, True, True])):
+        mean, std = groups(inputs, np.array(needed))
+        evaluated = np.array(evaluated)
+        np.testing.assert_array_equal(mean[evaluated], together[0][evaluated])
+        np.testing.assert_array_equal(std[evaluated], together[1][evaluated])
+        assert np.isnan(mean[~evaluated]).all() and np.isnan(std[~evaluated]).all()
+    mean, std = groups(inputs, np.zeros(4, dtype=bool))
+    assert np.isnan(mean).all() and np.isnan(std).all()
+    # Without groups every forest is shared: one set holds them all.
+    np.testing.assert_array_equal(ForestGroups(packed, [None] * 4)(inputs), together)
+
+
 def test_shape_and_counts(forests):
     model, X = forests['capped']
     packed = pack_sklearn(model)
