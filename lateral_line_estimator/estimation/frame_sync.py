@@ -28,7 +28,8 @@ a sensor the driver withholds must reach the estimator as missing, not as a froz
 """
 
 from dataclasses import dataclass
-from typing import Optional
+import math
+from typing import List, Optional
 
 from lateral_line_estimator.estimation.settings import DEFAULTS
 from lateral_line_estimator.layout import SENSORS
@@ -72,14 +73,16 @@ class SyncCounts:
 @dataclass
 class _PendingFrame:
     first_arrival_s: float
-    pressure_pa: np.ndarray
+    # Plain floats, NaN where missing: on the per-frame path numpy's per-call cost on nine
+    # values was most of the synchroniser's (issue 16).
+    pressure_pa: List[float]
     accel_mps2: Optional[np.ndarray] = None
     gyro_radps: Optional[np.ndarray] = None
 
     def has(self, source):
         if source == IMU:
             return self.accel_mps2 is not None
-        return not np.isnan(self.pressure_pa[source])
+        return not math.isnan(self.pressure_pa[source])
 
 
 class FrameSynchronizer:
@@ -107,7 +110,7 @@ class FrameSynchronizer:
         self._newest_ns = {}
         sources = (*range(len(self.sensors)), IMU)
         self._missing_run = dict.fromkeys(sources, 0)
-        self._last_pressure = np.full(len(self.sensors), np.nan)
+        self._last_pressure = [math.nan] * len(self.sensors)
         self._last_imu = None
 
     @property
@@ -160,8 +163,10 @@ class FrameSynchronizer:
             self.counts.late_messages += 1
             return self.poll(now_s)
         ready = self._emit_older(stamp_ns)
-        frame = _PendingFrame(float(now_s), np.array(pressure_pa, dtype=float).reshape(
-            len(self.sensors)))
+        pressure = [float(value) for value in pressure_pa]
+        if len(pressure) != len(self.sensors):
+            raise ValueError(f'a frame needs {len(self.sensors)} pressures, got {len(pressure)}')
+        frame = _PendingFrame(float(now_s), pressure)
         if accel_mps2 is not None:
             frame.accel_mps2 = np.array(accel_mps2, dtype=float).reshape(3)
             frame.gyro_radps = np.array(gyro_radps, dtype=float).reshape(3)
@@ -201,8 +206,8 @@ class FrameSynchronizer:
             return None
         self._newest_ns[source] = max(stamp_ns, self._newest_ns.get(source, stamp_ns))
         if stamp_ns not in self._pending:
-            self._pending[stamp_ns] = _PendingFrame(
-                float(now_s), np.full(len(self.sensors), np.nan))
+            self._pending[stamp_ns] = _PendingFrame(float(now_s),
+                                                    [math.nan] * len(self.sensors))
         return self._pending[stamp_ns]
 
     def _withheld(self, source):
@@ -222,8 +227,9 @@ class FrameSynchronizer:
     def _emit(self, stamp_ns, frame):
         """Fill or drop what is missing, update the hold state, return the frame or None."""
         self._last_emitted_ns = stamp_ns
-        present = ~np.isnan(frame.pressure_pa)
-        if not present.any():
+        pressure = frame.pressure_pa
+        present = [not math.isnan(value) for value in pressure]
+        if not any(present):
             self.counts.dropped += 1
             return None
         imu_missing = frame.accel_mps2 is None
@@ -236,16 +242,17 @@ class FrameSynchronizer:
         else:
             self._missing_run[IMU] = 0
             self._last_imu = (frame.accel_mps2, frame.gyro_radps)
-        pressure = frame.pressure_pa
-        for k in np.flatnonzero(~present):
-            if self._missing_run[k] < self.hold_frames:
-                pressure[k] = self._last_pressure[k]
-            self._missing_run[k] += 1
-        for k in np.flatnonzero(present):
-            self._missing_run[k] = 0
-        self._last_pressure[present] = pressure[present]
-        if present.all() and not imu_missing:
+        missing_run, last_pressure = self._missing_run, self._last_pressure
+        for k, here in enumerate(present):
+            if here:
+                missing_run[k] = 0
+                last_pressure[k] = pressure[k]
+            else:
+                if missing_run[k] < self.hold_frames:
+                    pressure[k] = last_pressure[k]
+                missing_run[k] += 1
+        if all(present) and not imu_missing:
             self.counts.complete += 1
         else:
             self.counts.partial += 1
-        return SensorFrame(stamp_ns, pressure, frame.accel_mps2, frame.gyro_radps)
+        return SensorFrame(stamp_ns, np.array(pressure), frame.accel_mps2, frame.gyro_radps)
