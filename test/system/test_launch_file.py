@@ -119,7 +119,7 @@ def test_the_estimator_runs_as_launched_for_bag_replay(tmp_path, small_bundle):
         executor.add_node(node)
         getter = node.create_client(GetParameters, f'{namespace}/estimator/get_parameters')
         values = _call(executor, getter, GetParameters.Request(
-            names=['use_sim_time', 'input_topics'])).values
+            names=['use_sim_time', 'input_topics']), estimator).values
         assert [parameter_value_to_python(value) for value in values] == [True, 'sensors']
         assert estimator.running(), estimator.log_text()[-2000:]
     finally:
@@ -130,12 +130,34 @@ def test_the_estimator_runs_as_launched_for_bag_replay(tmp_path, small_bundle):
     assert '[DEBUG]' in estimator.log_text()
 
 
-def _call(executor, client, request):
-    assert client.wait_for_service(timeout_sec=30), client.srv_name
-    future = client.call_async(request)
-    executor.spin_until_future_complete(future, timeout_sec=30)
-    assert future.done(), client.srv_name
-    return future.result()
+#: Seconds a request waits for its response before it is sent again, and in all.
+RESEND_AFTER_S = 3.0
+ANSWER_TIMEOUT_S = 30.0
+
+
+def _call(executor, client, request, server):
+    """
+    Return the response to ``request``, sending it again while none comes back.
+
+    ``wait_for_service`` returns once the client's request reaches the server, but the
+    server's response writer may not have discovered the client's response reader yet;
+    Fast DDS then waits 100 ms and drops the response ("failed to send response
+    (timeout): client will not receive response", ros2/rmw_fastrtps#842). On a loaded
+    host discovery can take longer than that, so a lost first answer is the
+    middleware's, and a parameter request can safely be sent again.
+    """
+    assert client.wait_for_service(timeout_sec=ANSWER_TIMEOUT_S), client.srv_name
+    futures = []
+    for _ in range(int(ANSWER_TIMEOUT_S / RESEND_AFTER_S)):
+        futures.append(client.call_async(request))
+        executor.spin_until_future_complete(futures[-1], timeout_sec=RESEND_AFTER_S)
+        for future in futures:
+            if future.done():
+                return future.result()
+    raise AssertionError(f'{client.srv_name}: no answer in {ANSWER_TIMEOUT_S:g} s '
+                         f'to {len(futures)} requests; {server.name} '
+                         f'{"running" if server.running() else "exited"}, its log: '
+                         f'{server.log_text()[-2000:]}')
 
 
 @pytest.fixture
@@ -167,13 +189,15 @@ def test_nodes_declare_exactly_the_yaml_parameters_and_take_its_values(running_n
         expected_by_node = yaml_parameters()
         for name in ('serial_driver', 'estimator'):
             lister = node.create_client(ListParameters, f'{namespace}/{name}/list_parameters')
-            listed = _call(executor, lister, ListParameters.Request()).result.names
+            listed = _call(executor, lister, ListParameters.Request(),
+                           stack.children[name]).result.names
             declared = set(listed) - automatic
             expected = expected_by_node[name]
             assert declared == set(expected), (name, declared ^ set(expected))
             getter = node.create_client(GetParameters, f'{namespace}/{name}/get_parameters')
             names = sorted(declared)
-            values = _call(executor, getter, GetParameters.Request(names=names)).values
+            values = _call(executor, getter, GetParameters.Request(names=names),
+                           stack.children[name]).values
             for parameter, value in zip(names, values):
                 want = overridden[name].get(parameter, expected[parameter])
                 got = parameter_value_to_python(value)
