@@ -66,6 +66,7 @@ def measure(kind, rate_hz, seconds):
     """Run one executor's child, feed it, return its figures."""
     from geometry_msgs.msg import PoseWithCovarianceStamped
     from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC, FrameMessage
+    from lateral_line_estimator.nodes.service_call import call
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
@@ -116,12 +117,7 @@ def measure(kind, rate_hz, seconds):
                 (GetParameters, 'estimator/get_parameters',
                  GetParameters.Request(names=['input_topics']))):
             client = node.create_client(srv_type, name)
-            ok = client.wait_for_service(timeout_sec=5.0)
-            if ok:
-                future = client.call_async(request)
-                executor.spin_until_future_complete(future, timeout_sec=5.0)
-                ok = future.done()
-            answered.append(ok)
+            answered.append(call(executor, client, request, timeout_s=10.0) is not None)
     finally:
         process.send_signal(2)
         try:

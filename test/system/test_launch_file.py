@@ -20,6 +20,7 @@ import os
 from pathlib import Path
 import uuid
 
+from lateral_line_estimator.nodes.service_call import call
 from lateral_line_estimator.offline.stack import (ChildProcess, console_script,
                                                   default_params_file, FollowerStack,
                                                   node_command, ros_environment)
@@ -130,34 +131,13 @@ def test_the_estimator_runs_as_launched_for_bag_replay(tmp_path, small_bundle):
     assert '[DEBUG]' in estimator.log_text()
 
 
-#: Seconds a request waits for its response before it is sent again, and in all.
-RESEND_AFTER_S = 3.0
-ANSWER_TIMEOUT_S = 30.0
-
-
 def _call(executor, client, request, server):
-    """
-    Return the response to ``request``, sending it again while none comes back.
-
-    ``wait_for_service`` returns once the client's request reaches the server, but the
-    server's response writer may not have discovered the client's response reader yet;
-    Fast DDS then waits 100 ms and drops the response ("failed to send response
-    (timeout): client will not receive response", ros2/rmw_fastrtps#842). On a loaded
-    host discovery can take longer than that, so a lost first answer is the
-    middleware's, and a parameter request can safely be sent again.
-    """
-    assert client.wait_for_service(timeout_sec=ANSWER_TIMEOUT_S), client.srv_name
-    futures = []
-    for _ in range(int(ANSWER_TIMEOUT_S / RESEND_AFTER_S)):
-        futures.append(client.call_async(request))
-        executor.spin_until_future_complete(futures[-1], timeout_sec=RESEND_AFTER_S)
-        for future in futures:
-            if future.done():
-                return future.result()
-    raise AssertionError(f'{client.srv_name}: no answer in {ANSWER_TIMEOUT_S:g} s '
-                         f'to {len(futures)} requests; {server.name} '
-                         f'{"running" if server.running() else "exited"}, its log: '
-                         f'{server.log_text()[-2000:]}')
+    """Return the answer to ``request`` (sent again while none comes: service_call)."""
+    response = call(executor, client, request)
+    assert response is not None, (
+        f'{client.srv_name}: no answer in 30 s; {server.name} '
+        f'{"running" if server.running() else "exited"}, its log: {server.log_text()[-2000:]}')
+    return response
 
 
 @pytest.fixture
