@@ -32,12 +32,12 @@ import numpy as np
 
 #: What the window history records per sample: filled in for a lost frame, or measured
 #: with the IMU held from an earlier sample (0: measured).
-_LOST, _IMU_HELD = 2, 1
+LOST_SAMPLE, IMU_HELD_SAMPLE = 2, 1
 #: Default largest fraction of a state's window that may be filled-in samples.
 MAX_FILLED_FRACTION = 0.3
 
-__all__ = ['Estimate', 'EstimateFlag', 'EstimateSet', 'OnlineEstimator', 'PredictionAggregator',
-           'SensorFrame']
+__all__ = ['Estimate', 'EstimateFlag', 'EstimateSet', 'FilledCounts', 'IMU_HELD_SAMPLE',
+           'LOST_SAMPLE', 'OnlineEstimator', 'PredictionAggregator', 'SensorFrame']
 
 
 class EstimateFlag(enum.Flag):
@@ -63,6 +63,62 @@ class EstimateFlag(enum.Flag):
     #: filled in (frames lost between stamps, or IMU samples withheld): the window no
     #: longer holds enough measured data to trust.
     LOST_FRAMES = enum.auto()
+
+
+#: Flag values that restart a state's aggregation, and every flag but OUT_OF_RANGE
+#: (which keeps the forest's answer): the per-frame path tests plain ints, since each
+#: operation on an ``enum.Flag`` builds a new member.
+_RESTARTS_AGGREGATION = (EstimateFlag.SENSOR_MISSING | EstimateFlag.LOST_FRAMES).value
+_WITHOUT_VALUE = (~EstimateFlag.OUT_OF_RANGE).value
+_GATE_WAITS = (EstimateFlag.WARMING_UP | EstimateFlag.LOST_FRAMES).value
+_SENSOR_MISSING = EstimateFlag.SENSOR_MISSING.value
+_FLAGS = {}
+
+
+def _flag(value):
+    """Return the :class:`EstimateFlag` of an int value (each built once)."""
+    flag = _FLAGS.get(value)
+    if flag is None:
+        flag = _FLAGS[value] = EstimateFlag(value)
+    return flag
+
+
+class FilledCounts:
+    """
+    How many of the last samples were filled in, per window length, kept as they come.
+
+    ``window_samples`` are the window lengths (samples) to count over. Each sample is
+    0 (measured), ``IMU_HELD_SAMPLE`` or ``LOST_SAMPLE``; :meth:`counts` gives, per length, the
+    lost samples and the filled samples of either kind among the last that many.
+    """
+
+    def __init__(self, window_samples):
+        self.lengths = sorted({int(length) for length in window_samples})
+        self._codes = deque(maxlen=self.lengths[-1])
+        self._lost = dict.fromkeys(self.lengths, 0)
+        self._any = dict.fromkeys(self.lengths, 0)
+
+    def clear(self):
+        """Forget every sample (the windows restart)."""
+        self._codes.clear()
+        self._lost = dict.fromkeys(self.lengths, 0)
+        self._any = dict.fromkeys(self.lengths, 0)
+
+    def append(self, code):
+        """Add one sample's code; the oldest leaves each window that is full."""
+        codes, held = self._codes, len(self._codes)
+        for length in self.lengths:
+            if held >= length:
+                leaving = codes[-length]
+                self._any[length] -= leaving != 0
+                self._lost[length] -= leaving == LOST_SAMPLE
+            self._any[length] += code != 0
+            self._lost[length] += code == LOST_SAMPLE
+        codes.append(code)
+
+    def counts(self, length):
+        """Return (lost, filled of either kind) among the last ``length`` samples."""
+        return self._lost[length], self._any[length]
 
 
 @dataclass(frozen=True)
@@ -304,8 +360,10 @@ class OnlineEstimator:
         self._window_samples = np.array([
             max(model.features.window_samples(settings.rate_hz), smoothing_samples)
             for model in heads])
-        self._allowed_filled = np.floor(max_filled_fraction * self._window_samples)
-        self._filled = deque(maxlen=int(self._window_samples.max()))
+        self._allowed_filled = np.floor(max_filled_fraction * self._window_samples).tolist()
+        self._filled = FilledCounts(self._window_samples)
+        self._head_windows = list(zip(self._window_samples.tolist(), self._needs_imu.tolist(),
+                                      self._allowed_filled))
         self._last_raw = None
         self._held_imu = None
         self._imu_outage = 0
@@ -313,11 +371,22 @@ class OnlineEstimator:
         self.filled_samples = 0
         #: IMU samples withheld as not usable (their place held by the last usable one).
         self.imu_withheld = 0
-        #: The features (k,) each head was given in the last update (NaN where none were
-        #: formed: warming up, or a mixture's expert neither chosen nor expected).
-        self.last_features = dict(zip(self.heads, self._no_features))
+        # Every head's features of the last update end to end (None: none formed).
+        self._last_joined = None
         if tare_at_start:
             self.request_tare()
+
+    @property
+    def last_features(self):
+        """
+        Return {head: features (k,)} each head was given in the last update.
+
+        NaN where none were formed: warming up, or a mixture's expert neither chosen nor
+        expected.
+        """
+        if self._last_joined is None:
+            return dict(zip(self.heads, self._no_features))
+        return {name: self._last_joined[where] for name, where in zip(self.heads, self._slices)}
 
     @property
     def tared(self):
@@ -374,7 +443,7 @@ class OnlineEstimator:
         has_hpv, imu = self._step(frame.pressure_pa, frame.accel_mps2, frame.gyro_radps,
                                   lost=False)
         if not has_hpv:
-            self.last_features = dict(zip(self.heads, self._no_features))
+            self._last_joined = None
             flag = EstimateFlag.TARING if taring else EstimateFlag.NOT_TARED
             return EstimateSet(frame.stamp_ns, dict.fromkeys(
                 self.states, Estimate(math.nan, math.nan, flag)))
@@ -421,7 +490,8 @@ class OnlineEstimator:
             if self._imu_outage > self._pretreatment.attitude.outage_samples:
                 self._held_imu = None
         accel, gyro = (None, None) if self._held_imu is None else self._held_imu
-        filled = _LOST if lost else _IMU_HELD if own is None and accel is not None else 0
+        filled = (LOST_SAMPLE if lost else IMU_HELD_SAMPLE if own is None and accel is not None
+                  else 0)
         self.filled_samples += bool(filled)
         self._filled.append(filled)
         self._last_raw = (pressure_pa, accel, gyro)
@@ -433,11 +503,9 @@ class OnlineEstimator:
 
     def _too_many_filled(self):
         """Return per head whether its window holds more filled samples than allowed."""
-        codes = np.array(self._filled)[::-1]
-        ends = np.minimum(self._window_samples, len(codes)) - 1
-        lost = np.cumsum(codes == _LOST)[ends]
-        any_filled = np.cumsum(codes != 0)[ends]
-        return np.where(self._needs_imu, any_filled, lost) > self._allowed_filled
+        counts = self._filled.counts
+        return np.array([counts(length)[needs_imu] > allowed
+                         for length, needs_imu, allowed in self._head_windows])
 
     def _estimates(self, frame, imu):
         """Return {state: Estimate} of a frame from the feature windows and its IMU."""
@@ -452,7 +520,7 @@ class OnlineEstimator:
         # when the gates chose another expert does it form and run that one too.
         if self._gate_heads is None:
             joined, flags = self._features_and_flags(self._every_head, missing, lost)
-            choices = dict.fromkeys(self.states, (0, EstimateFlag.NONE))
+            choices = dict.fromkeys(self.states, (0, 0))
             means, tree_stds = self.predict(joined)
         else:
             formed = self._gate_heads | self._answered
@@ -472,18 +540,19 @@ class OnlineEstimator:
                 tree_stds = np.where(turned, more_stds, tree_stds)
             self._answered = needed
         stds = np.sqrt(np.square(self._std_scale * tree_stds) + np.square(self._std_floor))
+        means, stds, flags = means.tolist(), stds.tolist(), flags.tolist()
         estimates = {}
         for state in self.states:
             expert, gate_flag = choices[state]
             row = self._rows_of[state][expert]
-            flag = gate_flag if gate_flag else EstimateFlag(int(flags[row]))
-            if flag & (EstimateFlag.SENSOR_MISSING | EstimateFlag.LOST_FRAMES):
+            flag = gate_flag or flags[row]
+            if flag & _RESTARTS_AGGREGATION:
                 self._aggregators[state].clear()
-            if flag & ~EstimateFlag.OUT_OF_RANGE:
-                estimates[state] = Estimate(math.nan, math.nan, flag)
+            if flag & _WITHOUT_VALUE:
+                estimates[state] = Estimate(math.nan, math.nan, _flag(flag))
                 continue
-            value, spread = self._aggregators[state].push(float(means[row]), float(stds[row]))
-            estimates[state] = Estimate(value, spread, flag)
+            value, spread = self._aggregators[state].push(means[row], stds[row])
+            estimates[state] = Estimate(value, spread, _flag(flag))
         return estimates
 
     def _features_and_flags(self, heads, missing, lost):
@@ -494,17 +563,17 @@ class OnlineEstimator:
         flagged ``WARMING_UP``, unused); ``missing`` and ``lost`` (per head) come from the
         frame. The features also become :attr:`last_features`.
         """
-        wanted = {self._spec_of[row] for row in np.flatnonzero(heads)}
+        used = heads.tolist()
+        wanted = {spec for spec, use in zip(self._spec_of, used) if use}
         computed = self._features.features(wanted)
-        vectors = [computed[spec] if use else None for spec, use in zip(self._spec_of, heads)]
+        vectors = [computed[spec] if use else None for spec, use in zip(self._spec_of, used)]
         joined = np.concatenate([self._no_features[row] if vector is None else vector
                                  for row, vector in enumerate(vectors)])
         missing = missing | ~np.logical_and.reduceat(np.isfinite(joined), self._starts)
         with np.errstate(invalid='ignore'):
             inside = np.logical_and.reduceat((joined >= self._low) & (joined <= self._high),
                                              self._starts)
-        self.last_features = {name: joined[where]
-                              for name, where in zip(self.heads, self._slices)}
+        self._last_joined = joined
         flags = np.where([vector is None for vector in vectors], EstimateFlag.WARMING_UP.value,
                          np.where(missing, EstimateFlag.SENSOR_MISSING.value,
                                   np.where(lost, EstimateFlag.LOST_FRAMES.value,
@@ -513,7 +582,7 @@ class OnlineEstimator:
 
     def _choose_expert(self, state, means, flags, decided, stamp_ns):
         """
-        Return (expert index, flag the gate forces on the state or NONE) for a frame.
+        Return (expert index, flag value the gate forces on the state or 0) for a frame.
 
         A mixture's gate picks one expert, through its :class:`ExpertHold`; while the
         gate warms up or its window holds too many filled samples the state waits with
@@ -523,15 +592,15 @@ class OnlineEstimator:
         """
         gate, row = self._gates[state], self._gate_rows[state]
         if row not in decided:
-            flag = EstimateFlag(int(flags[row]))
-            if flag & (EstimateFlag.WARMING_UP | EstimateFlag.LOST_FRAMES):
+            flag = int(flags[row])
+            if flag & _GATE_WAITS:
                 decided[row] = (0, flag)
             else:
-                if flag & EstimateFlag.SENSOR_MISSING:
+                if flag & _SENSOR_MISSING:
                     chosen = gate.experts.index(gate.fallback)
                 else:
                     chosen = self._holds[row].choose(int(gate.choose(means[row])), stamp_ns)
-                decided[row] = (chosen, EstimateFlag.NONE)
+                decided[row] = (chosen, 0)
         chosen, flag = decided[row]
         self.experts[state] = None if flag else gate.experts[chosen]
         return chosen, flag

@@ -4,7 +4,9 @@ import dataclasses
 import math
 
 from lateral_line_estimator.estimation.bundle import load_bundle
-from lateral_line_estimator.estimation.estimator import EstimateFlag, OnlineEstimator
+from lateral_line_estimator.estimation.estimator import (EstimateFlag, FilledCounts,
+                                                         IMU_HELD_SAMPLE, LOST_SAMPLE,
+                                                         OnlineEstimator)
 from lateral_line_estimator.estimation.pretreatment import (AttitudeFilter, pretreat_recording,
                                                             StreamPretreatment)
 from lateral_line_estimator.layout import NOMINAL
@@ -113,3 +115,21 @@ def test_a_window_mostly_filled_in_is_flagged_lost_frames(bundle):
 def test_max_filled_fraction_is_checked(bundle):
     with pytest.raises(ValueError, match='max_filled_fraction'):
         OnlineEstimator(bundle, max_filled_fraction=1.5)
+
+
+def test_filled_counts_equal_a_recount_of_the_last_samples():
+    counts = FilledCounts([5, 50, 200, 50])
+    assert counts.lengths == [5, 50, 200]
+    rng = np.random.default_rng(4)
+    codes = []
+    sequence = rng.choice([0, 0, 0, IMU_HELD_SAMPLE, LOST_SAMPLE], size=600).tolist()
+    for step, code in enumerate(sequence):
+        if step == 400:
+            counts.clear()
+            codes = []
+        counts.append(code)
+        codes.append(code)
+        for length in counts.lengths:
+            window = codes[-length:]
+            assert counts.counts(length) == (window.count(LOST_SAMPLE),
+                                             sum(1 for value in window if value)), (step, length)
