@@ -31,8 +31,9 @@ import math
 import struct
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
+from lateral_line_estimator.estimation.estimator import Estimate, EstimateSet
 from lateral_line_estimator.layout import RELATIVE_STATES_LABELS, STATES
-import numpy as np
+from lateral_line_estimator.nodes.serialized_message import SerializedTemplate
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -129,39 +130,41 @@ def euler_quaternion(yaw, pitch, roll):
             cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
 
 
+def _pose_numbers(estimate_set):
+    """Return (z, quaternion (x, y, z, w), covariance: 36 floats) of ``relative_pose``."""
+    published = _published(estimate_set)
+    z = float(published.get('d', (0.0, 0.0))[0])
+    yaw, pitch, roll = (published.get(state, (0.0, 0.0))[0] for state in ('alpha', 'beta',
+                                                                          'gamma'))
+    quaternion = euler_quaternion(float(yaw), float(pitch), float(roll))
+    covariance = [0.0] * 36
+    # The diagonal of the row-major 6x6 matrix.
+    covariance[::7] = [UNOBSERVED_VARIANCE] * 6
+    for state, axis in POSE_AXIS.items():
+        if state in published:
+            covariance[7 * axis] = min(published[state][1] ** 2, UNOBSERVED_VARIANCE)
+    return z, quaternion, covariance
+
+
 def relative_pose_message(estimate_set, frame_id, message=None):
     """
     Return the ``relative_pose`` PoseWithCovarianceStamped of an EstimateSet.
 
     ``message`` as in :func:`relative_states_message`: refilled when given.
     """
-    published = _published(estimate_set)
+    z, quaternion, covariance = _pose_numbers(estimate_set)
     message = PoseWithCovarianceStamped() if message is None else message
     stamp_to_time(estimate_set.stamp_ns, message.header.stamp)
     message.header.frame_id = frame_id
-    message.pose.pose.position.z = float(published.get('d', (0.0, 0.0))[0])
-    yaw, pitch, roll = (published.get(state, (0.0, 0.0))[0] for state in ('alpha', 'beta',
-                                                                          'gamma'))
+    message.pose.pose.position.z = z
     orientation = message.pose.pose.orientation
-    orientation.x, orientation.y, orientation.z, orientation.w = euler_quaternion(
-        float(yaw), float(pitch), float(roll))
-    covariance = np.zeros(36)
-    # The diagonal of the row-major 6x6 matrix.
-    covariance[::7] = UNOBSERVED_VARIANCE
-    for state, axis in POSE_AXIS.items():
-        if state in published:
-            covariance[7 * axis] = min(published[state][1] ** 2, UNOBSERVED_VARIANCE)
+    orientation.x, orientation.y, orientation.z, orientation.w = quaternion
     message.pose.covariance = covariance
     return message
 
 
-def relative_estimates_message(estimate_set, frame_id, message=None):
-    """
-    Return the ``relative_estimates`` PointCloud2 record of an EstimateSet.
-
-    ``message`` as in :func:`relative_states_message`: refilled when given (its fields
-    list is built once).
-    """
+def _estimates_data(estimate_set):
+    """Return the ``relative_estimates`` point's bytes (``data``) of an EstimateSet."""
     published = _published(estimate_set)
     record = []
     for state in STATES:
@@ -173,13 +176,63 @@ def relative_estimates_message(estimate_set, frame_id, message=None):
             value, std = 0.0, INVALID_STD
             flags = NOT_ESTIMATED if estimate is None else estimate.flags.value or NOT_ESTIMATED
         record += (float(value), float(std), flags)
+    return _RECORD.pack(*record)
+
+
+def relative_estimates_message(estimate_set, frame_id, message=None):
+    """
+    Return the ``relative_estimates`` PointCloud2 record of an EstimateSet.
+
+    ``message`` as in :func:`relative_states_message`: refilled when given (its fields
+    list is built once).
+    """
     if message is None:
         message = PointCloud2(height=1, width=1, fields=ESTIMATE_FIELDS, is_bigendian=False,
                               point_step=_RECORD.size, row_step=_RECORD.size, is_dense=True)
     stamp_to_time(estimate_set.stamp_ns, message.header.stamp)
     message.header.frame_id = frame_id
-    message.data = _RECORD.pack(*record)
+    message.data = _estimates_data(estimate_set)
     return message
+
+
+#: The serialized end of a ``relative_pose``: position, orientation, covariance (float64).
+_POSE_TAIL = struct.Struct('<3d4d36d')
+#: What follows a ``relative_estimates`` point's bytes when serialized: ``is_dense``.
+_DENSE = b'\x01'
+
+
+class EstimateSerializer:
+    """
+    ``relative_estimates`` and ``relative_pose`` as serialized bytes, for ``publish``.
+
+    The bytes equal those of :func:`relative_estimates_message` and
+    :func:`relative_pose_message` with ``frame_id`` serialized by the middleware; the
+    node publishes them through :class:`~lateral_line_estimator.nodes.serialized_message.
+    SerializedTemplate`, which costs about half as much CPU as publishing the messages.
+    """
+
+    def __init__(self, frame_id):
+        self.frame_id = frame_id
+        # Templates from a frame with every state valid: any frame gives the same layout.
+        sample = EstimateSet(1, {state: Estimate(0.1, 0.01) for state in STATES})
+        self._estimates = SerializedTemplate(relative_estimates_message(sample, frame_id),
+                                             _estimates_data(sample) + _DENSE)
+        self._pose = SerializedTemplate(relative_pose_message(sample, frame_id),
+                                        self._pose_tail(sample))
+
+    @staticmethod
+    def _pose_tail(estimate_set):
+        z, quaternion, covariance = _pose_numbers(estimate_set)
+        return _POSE_TAIL.pack(0.0, 0.0, z, *quaternion, *covariance)
+
+    def relative_estimates(self, estimate_set):
+        """Return the serialized ``relative_estimates`` of an EstimateSet."""
+        return self._estimates.serialized(estimate_set.stamp_ns,
+                                          _estimates_data(estimate_set) + _DENSE)
+
+    def relative_pose(self, estimate_set):
+        """Return the serialized ``relative_pose`` of an EstimateSet."""
+        return self._pose.serialized(estimate_set.stamp_ns, self._pose_tail(estimate_set))
 
 
 def decode_relative_estimates(message):

@@ -11,8 +11,9 @@ exact stamp, or takes a whole frame as it is, through the same hold and withhold
 each frame into
 estimates, and ``estimate_messages`` builds ``relative_estimates`` (stamped, typed:
 values, standard deviations and flags per state), ``relative_pose`` and the deprecated
-``relative_states``, each into a message built once and refilled, and each published
-only while it has a subscriber. Diagnostics go to the absolute ``/diagnostics``.
+``relative_states``, each published only while it has a subscriber: the first two as
+their serialized bytes rewritten in place (``EstimateSerializer``), the last into a
+message built once and refilled. Diagnostics go to the absolute ``/diagnostics``.
 docs/estimator.md documents topics, parameters, flags and the tare procedure: the tare
 must be taken in still water, at start and after every ``tare`` service call; until it
 is done every estimate is invalid (NaN in ``relative_states``, variance 1e6 in the pose).
@@ -28,6 +29,7 @@ from collections import deque
 import statistics
 import sys
 import time
+from typing import Callable, NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -38,8 +40,7 @@ from lateral_line_estimator.estimation.settings import (DEFAULTS, ESTIMATOR_PARA
                                                         EstimatorSettings)
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTICS_TOPIC
-from lateral_line_estimator.nodes.estimate_messages import (relative_estimates_message,
-                                                            relative_pose_message,
+from lateral_line_estimator.nodes.estimate_messages import (EstimateSerializer,
                                                             relative_states_message)
 from lateral_line_estimator.nodes.frame_message import decode_frame, FRAME_TOPIC, FrameError
 from lateral_line_estimator.nodes.matched_publisher import MatchedPublisher
@@ -72,15 +73,11 @@ def stamp_ns(header):
     return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
-class _Output:
-    """One estimate topic: its MatchedPublisher, its message builder and the message it refills."""
+class _Output(NamedTuple):
+    """One estimate topic: its MatchedPublisher and what it publishes of an EstimateSet."""
 
-    def __init__(self, publisher, build):
-        self.publisher = publisher
-        # build(estimate_set, message or None) -> the message, refilled when one is given
-        # (building one costs more than refilling it).
-        self.build = build
-        self.message = None
+    publisher: MatchedPublisher
+    build: Callable
 
 
 class EstimatorNode(Node):
@@ -96,7 +93,8 @@ class EstimatorNode(Node):
         self.bundle = load_bundle(models_dir, states=settings.states or None)
         self.estimator = OnlineEstimator(self.bundle, **settings.estimator_options())
         self.sync = FrameSynchronizer(**settings.sync_options())
-        self.frame_id = settings.frame_id
+        self.serializer = EstimateSerializer(settings.frame_id)
+        self._states_message = None
         self._latencies_s = deque(maxlen=LATENCY_HISTORY)
         self._latest = None
         self._last_flagged = {}
@@ -112,11 +110,11 @@ class EstimatorNode(Node):
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                             10)
         self._outputs = [
-            _Output(estimates_publisher, lambda estimate_set, message:
-                    relative_estimates_message(estimate_set, self.frame_id, message)),
-            _Output(pose_publisher, lambda estimate_set, message:
-                    relative_pose_message(estimate_set, self.frame_id, message)),
-            _Output(states_publisher, relative_states_message)]
+            _Output(estimates_publisher, lambda estimate_set:
+                    self.serializer.relative_estimates(estimate_set)),
+            _Output(pose_publisher, lambda estimate_set:
+                    self.serializer.relative_pose(estimate_set)),
+            _Output(states_publisher, self._relative_states)]
         if self.input_topics == 'frame':
             self.create_subscription(PointCloud2, FRAME_TOPIC, self._on_frame, SENSOR_QOS)
             sync_period_s = settings.max_gap_s / WATCHDOG_CHECKS_PER_GAP
@@ -156,8 +154,13 @@ class EstimatorNode(Node):
             'diagnostics_period_s': self._set_diagnostics_period})
         return EstimatorSettings.from_parameters(values)
 
+    @property
+    def frame_id(self):
+        """Return the frame id the estimates are published in."""
+        return self.serializer.frame_id
+
     def _set_frame_id(self, frame_id):
-        self.frame_id = frame_id
+        self.serializer = EstimateSerializer(frame_id)
 
     def _set_diagnostics_period(self, period_s):
         self._diagnostics_timer.timer_period_ns = int(round(period_s * 1e9))
@@ -218,10 +221,14 @@ class EstimatorNode(Node):
 
     def _publish(self, estimate_set):
         # A message no subscriber has matched reaches nobody: skip building and writing it.
-        for output in self._outputs:
-            if output.publisher.subscriptions:
-                output.message = output.build(estimate_set, output.message)
-                output.publisher.publish(output.message)
+        for publisher, build in self._outputs:
+            if publisher.subscriptions:
+                publisher.publish(build(estimate_set))
+
+    def _relative_states(self, estimate_set):
+        # Refilled, not built anew (cheaper): published before the next call.
+        self._states_message = relative_states_message(estimate_set, self._states_message)
+        return self._states_message
 
     def _on_tare(self, request, response):
         self.estimator.request_tare()

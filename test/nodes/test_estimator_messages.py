@@ -1,23 +1,31 @@
-"""EstimateSet -> relative_estimates, relative_states and relative_pose, per DESIGN.md."""
+"""
+EstimateSet -> relative_estimates, relative_states and relative_pose, per DESIGN.md.
+
+The serialized forms the node publishes are checked against the messages.
+"""
 
 import math
 from pathlib import Path
 import re
 
+from geometry_msgs.msg import PoseWithCovarianceStamped
 from lateral_line_estimator.estimation.estimator import Estimate, EstimateFlag, EstimateSet
 from lateral_line_estimator.layout import STATES
 from lateral_line_estimator.nodes.estimate_messages import (decode_relative_estimates,
                                                             decode_relative_states,
+                                                            EstimateSerializer,
                                                             euler_quaternion,
                                                             INVALID_STD, NOT_ESTIMATED,
                                                             relative_estimates_message,
                                                             relative_pose_message,
                                                             relative_states_message,
                                                             UNOBSERVED_VARIANCE)
+from lateral_line_estimator.nodes.serialized_message import SerializedTemplate
 import numpy as np
 import pytest
+from rclpy.serialization import deserialize_message, serialize_message
 from scipy.spatial.transform import Rotation
-from sensor_msgs.msg import PointField
+from sensor_msgs.msg import PointCloud2, PointField
 
 STAMP_NS = 12 * 1_000_000_000 + 345_678_901
 
@@ -155,3 +163,45 @@ def test_the_flag_bits_are_the_ones_docs_controllers_md_lists():
     assert documented == {**flags, 'NOT_ESTIMATED': NOT_ESTIMATED}
     # NOT_ESTIMATED stays clear of every estimator flag, and the bits fit the uint32 field.
     assert max(flags.values()) < NOT_ESTIMATED < 2 ** 32
+
+
+def serializer_cases():
+    """Estimate sets of every kind: valid, flagged, NaN, absent states, extreme stds."""
+    rng = np.random.default_rng(8)
+    cases = [estimate_set(), estimate_set(d=Estimate(math.nan, math.nan, EstimateFlag.TARING)),
+             estimate_set(**{state: Estimate(0.0, 0.0) for state in STATES}),
+             estimate_set(alpha=Estimate(-3.1, 2e3), gamma=Estimate(0.2, math.inf))]
+    flags = [EstimateFlag.NONE, EstimateFlag.OUT_OF_RANGE, EstimateFlag.SENSOR_MISSING]
+    for index in range(40):
+        cases.append(EstimateSet(
+            int(rng.integers(0, 2**31 * 1_000_000_000)) if index % 2 else index,
+            {state: Estimate(float(rng.normal()), float(abs(rng.normal())),
+                             flags[int(rng.integers(len(flags)))])
+             for state in STATES if rng.random() < 0.8}))
+    return cases
+
+
+@pytest.mark.parametrize('frame_id', ['base_link', '', 'follower_2/body_with_a_longer_name'])
+def test_the_serialized_estimates_are_the_messages_bytes(frame_id):
+    serializer = EstimateSerializer(frame_id)
+    assert serializer.frame_id == frame_id
+    # Compared as messages: CDR's padding bytes are not defined, so two serializations of
+    # one message need not be equal byte for byte.
+    for case in serializer_cases():
+        estimates = serializer.relative_estimates(case)
+        assert len(estimates) == len(serialize_message(relative_estimates_message(case,
+                                                                                  frame_id)))
+        assert deserialize_message(estimates, PointCloud2) == relative_estimates_message(
+            case, frame_id)
+        pose = serializer.relative_pose(case)
+        assert deserialize_message(pose, PoseWithCovarianceStamped) == relative_pose_message(
+            case, frame_id)
+
+
+def test_a_template_refuses_a_message_whose_tail_is_not_the_given_one():
+    message = relative_estimates_message(estimate_set(d=Estimate(0.01, 0.001)), 'base_link')
+    with pytest.raises(ValueError, match='tail'):
+        SerializedTemplate(message, bytes(message.data))  # without is_dense after it
+    template = SerializedTemplate(message, bytes(message.data) + b'\x01')
+    with pytest.raises(ValueError, match='tail of 3 bytes'):
+        template.serialized(STAMP_NS, b'abc')
