@@ -205,10 +205,10 @@ class EstimateSerializer:
     """
     ``relative_estimates`` and ``relative_pose`` as serialized bytes, for ``publish``.
 
-    The bytes equal those of :func:`relative_estimates_message` and
-    :func:`relative_pose_message` with ``frame_id`` serialized by the middleware; the
-    node publishes them through :class:`~lateral_line_estimator.nodes.serialized_message.
-    SerializedTemplate`, which costs about half as much CPU as publishing the messages.
+    The bytes deserialize to the messages :func:`relative_estimates_message` and
+    :func:`relative_pose_message` build with ``frame_id``. Each comes from a
+    :class:`~lateral_line_estimator.nodes.serialized_message.SerializedTemplate`, and
+    publishing them costs the node about half the CPU of publishing the messages.
     """
 
     def __init__(self, frame_id):

@@ -93,7 +93,7 @@ class EstimatorNode(Node):
         self.bundle = load_bundle(models_dir, states=settings.states or None)
         self.estimator = OnlineEstimator(self.bundle, **settings.estimator_options())
         self.sync = FrameSynchronizer(**settings.sync_options())
-        self.serializer = EstimateSerializer(settings.frame_id)
+        self._serializer = EstimateSerializer(settings.frame_id)
         self._states_message = None
         self._latencies_s = deque(maxlen=LATENCY_HISTORY)
         self._latest = None
@@ -111,9 +111,9 @@ class EstimatorNode(Node):
                                                             10)
         self._outputs = [
             _Output(estimates_publisher, lambda estimate_set:
-                    self.serializer.relative_estimates(estimate_set)),
+                    self._serializer.relative_estimates(estimate_set)),
             _Output(pose_publisher, lambda estimate_set:
-                    self.serializer.relative_pose(estimate_set)),
+                    self._serializer.relative_pose(estimate_set)),
             _Output(states_publisher, self._relative_states)]
         if self.input_topics == 'frame':
             self.create_subscription(PointCloud2, FRAME_TOPIC, self._on_frame, SENSOR_QOS)
@@ -157,10 +157,10 @@ class EstimatorNode(Node):
     @property
     def frame_id(self):
         """Return the frame id the estimates are published in."""
-        return self.serializer.frame_id
+        return self._serializer.frame_id
 
     def _set_frame_id(self, frame_id):
-        self.serializer = EstimateSerializer(frame_id)
+        self._serializer = EstimateSerializer(frame_id)
 
     def _set_diagnostics_period(self, period_s):
         self._diagnostics_timer.timer_period_ns = int(round(period_s * 1e9))
