@@ -42,10 +42,11 @@ class DriverMessages:
         self._imu.orientation_covariance[0] = -1.0
         self._frame = FrameMessage(frame_id_prefix + FRAME_ID_LEAF)
 
-    def frame(self, readings, stamp):
-        """Return the whole-frame PointCloud2 (``nodes.frame_message``): every frame has one."""
-        return self._frame.fill(stamp, readings.pressure_pa, readings.pressure_valid,
-                                readings.accel_mps2, readings.gyro_radps, readings.imu_valid)
+    def frame(self, readings, stamp_ns):
+        """Return the serialized whole-frame PointCloud2 (``nodes.frame_message``) of a frame."""
+        return self._frame.serialized(stamp_ns, readings.pressure_pa, readings.pressure_valid,
+                                      readings.accel_mps2, readings.gyro_radps,
+                                      readings.imu_valid)
 
     def pressure(self, readings, stamp, index):
         """Return sensor ``index``'s FluidPressure (Pa), or None if it is not valid."""

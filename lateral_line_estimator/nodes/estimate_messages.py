@@ -33,7 +33,7 @@ import struct
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lateral_line_estimator.estimation.estimator import Estimate, EstimateSet
 from lateral_line_estimator.layout import RELATIVE_STATES_LABELS, STATES
-from lateral_line_estimator.nodes.serialized_message import SerializedTemplate
+from lateral_line_estimator.nodes.serialized_message import POINT_CLOUD_DENSE, SerializedTemplate
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -197,8 +197,6 @@ def relative_estimates_message(estimate_set, frame_id, message=None):
 
 #: The serialized end of a ``relative_pose``: position, orientation, covariance (float64).
 _POSE_TAIL = struct.Struct('<3d4d36d')
-#: What follows a ``relative_estimates`` point's bytes when serialized: ``is_dense``.
-_DENSE = b'\x01'
 
 
 class EstimateSerializer:
@@ -216,7 +214,7 @@ class EstimateSerializer:
         # Templates from a frame with every state valid: any frame gives the same layout.
         sample = EstimateSet(1, {state: Estimate(0.1, 0.01) for state in STATES})
         self._estimates = SerializedTemplate(relative_estimates_message(sample, frame_id),
-                                             _estimates_data(sample) + _DENSE)
+                                             _estimates_data(sample) + POINT_CLOUD_DENSE)
         self._pose = SerializedTemplate(relative_pose_message(sample, frame_id),
                                         self._pose_tail(sample))
 
@@ -228,7 +226,7 @@ class EstimateSerializer:
     def relative_estimates(self, estimate_set):
         """Return the serialized ``relative_estimates`` of an EstimateSet."""
         return self._estimates.serialized(estimate_set.stamp_ns,
-                                          _estimates_data(estimate_set) + _DENSE)
+                                          _estimates_data(estimate_set) + POINT_CLOUD_DENSE)
 
     def relative_pose(self, estimate_set):
         """Return the serialized ``relative_pose`` of an EstimateSet."""

@@ -42,7 +42,8 @@ from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTICS_TOPIC
 from lateral_line_estimator.nodes.estimate_messages import (EstimateSerializer,
                                                             relative_states_message)
-from lateral_line_estimator.nodes.frame_message import decode_frame, FRAME_TOPIC, FrameError
+from lateral_line_estimator.nodes.frame_message import (
+    decode_serialized_frame, FRAME_TOPIC, FrameError)
 from lateral_line_estimator.nodes.matched_publisher import MatchedPublisher
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node
@@ -116,7 +117,10 @@ class EstimatorNode(Node):
                     self._serializer.relative_pose(estimate_set)),
             _Output(states_publisher, self._relative_states)]
         if self.input_topics == 'frame':
-            self.create_subscription(PointCloud2, FRAME_TOPIC, self._on_frame, SENSOR_QOS)
+            # Raw: the frame's bytes are read in place (nodes.frame_message), without
+            # rclpy's conversion to a Python message.
+            self.create_subscription(PointCloud2, FRAME_TOPIC, self._on_frame, SENSOR_QOS,
+                                     raw=True)
             sync_period_s = settings.max_gap_s / WATCHDOG_CHECKS_PER_GAP
         else:
             for sensor, topic in zip(SENSORS, SENSOR_TOPICS):
@@ -169,9 +173,9 @@ class EstimatorNode(Node):
         self._handle(self.sync.add_pressure(sensor, stamp_ns(message.header),
                                             message.fluid_pressure, time.monotonic()))
 
-    def _on_frame(self, message):
+    def _on_frame(self, data):
         try:
-            frame = decode_frame(message)
+            frame = decode_serialized_frame(data)
         except FrameError as error:
             self.bad_frame_messages += 1
             self.get_logger().warning(f'{FRAME_TOPIC}: {error} (ignored)',

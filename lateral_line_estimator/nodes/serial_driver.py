@@ -99,6 +99,8 @@ class SerialDriverNode(Node):
                                                  qos_profile_system_default)
         self._imu_publisher = MatchedPublisher(self, Imu, 'imu/data_raw',
                                                qos_profile_system_default)
+        # The topics whose messages carry a builtin_interfaces/Time stamp.
+        self._stamped_publishers = (*self._pressure_publishers, self._imu_publisher)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                             10)
         self._previous = None
@@ -128,17 +130,19 @@ class SerialDriverNode(Node):
         """Publish one frame: called from the link's reader thread."""
         if not self.context.ok():
             return
-        stamp = stamp_to_time(stamp_ns, Time())
         # A message is filled only for a topic with a subscriber: on the robot the
         # estimator reads the frame topic alone, and filling the ten others every frame
         # cost 80 us of cold CPU per frame on the test host.
         if self._frame_publisher.subscriptions:
-            self._frame_publisher.publish(self._messages.frame(readings, stamp))
+            self._frame_publisher.publish(self._messages.frame(readings, stamp_ns))
+        if self._array_publisher.subscriptions:
+            _publish_unless_none(self._array_publisher, self._messages.pressure_array(readings))
+        if not any(publisher.subscriptions for publisher in self._stamped_publishers):
+            return
+        stamp = stamp_to_time(stamp_ns, Time())
         for index, publisher in enumerate(self._pressure_publishers):
             if publisher.subscriptions:
                 _publish_unless_none(publisher, self._messages.pressure(readings, stamp, index))
-        if self._array_publisher.subscriptions:
-            _publish_unless_none(self._array_publisher, self._messages.pressure_array(readings))
         if self._imu_publisher.subscriptions:
             _publish_unless_none(self._imu_publisher, self._messages.imu(readings, stamp))
 

@@ -15,8 +15,10 @@ import struct
 
 from rclpy.serialization import serialize_message
 
-#: The encapsulation header of little-endian CDR, which the ROS 2 middlewares write.
-_CDR_LITTLE_ENDIAN = b'\x00\x01'
+#: The encapsulation kind of little-endian CDR, which the ROS 2 middlewares write.
+CDR_LITTLE_ENDIAN = b'\x00\x01'
+#: What follows the point bytes of a serialized PointCloud2 record: ``is_dense`` true.
+POINT_CLOUD_DENSE = b'\x01'
 #: builtin_interfaces/Time (int32 sec, uint32 nanosec) right after the 4-byte
 #: encapsulation header: std_msgs/Header's first member, and a stamped message's first.
 _STAMP = struct.Struct('<iI')
@@ -37,7 +39,7 @@ class SerializedTemplate:
     def __init__(self, message, tail):
         serialized = serialize_message(message)
         stamp = message.header.stamp
-        if (serialized[:2] != _CDR_LITTLE_ENDIAN
+        if (serialized[:2] != CDR_LITTLE_ENDIAN
                 or serialized[_STAMP_OFFSET:_STAMP_OFFSET + _STAMP.size]
                 != _STAMP.pack(stamp.sec, stamp.nanosec)
                 or not serialized.endswith(tail)):
