@@ -187,10 +187,12 @@ def decode_serialized_frame(data):
     Return the :class:`DecodedFrame` of a serialized ``lateral_line/frame`` message.
 
     ``data`` is the message's bytes as a raw subscription takes them. Little-endian CDR
-    of the expected layout, what the ROS 2 middlewares write, is read in place; any
-    other bytes are deserialized as a PointCloud2 and go through :func:`decode_frame`,
-    so both paths accept and refuse the same messages. Bytes that are no PointCloud2
-    at all are a :class:`FrameError` too.
+    of the frame's layout, what the ROS 2 middlewares write, is read in place (every
+    member but the frame id, which the estimator does not use, and the padding); any
+    other bytes are deserialized as a PointCloud2 and go through :func:`decode_frame`.
+    Bytes that are no PointCloud2 at all are a :class:`FrameError` too. The two paths
+    read and refuse alike: test/nodes/test_frame_message_bytes.py checks it on
+    thousands of damaged messages.
     """
     if data[:2] == CDR_LITTLE_ENDIAN and len(data) >= _CDR_HEAD.size:
         sec, nanosec, frame_id_size = _CDR_HEAD.unpack_from(data)
