@@ -63,6 +63,8 @@ LATENCY_HISTORY = 500
 WATCHDOG_CHECKS_PER_GAP = 2
 #: Seconds between two warnings about malformed frame messages.
 BAD_FRAME_LOG_PERIOD_S = 5.0
+#: Seconds between two error lines about failed updates.
+UPDATE_ERROR_LOG_PERIOD_S = 10.0
 #: Sensor-data QoS (best effort, volatile) with a 1 s queue at 50 Hz instead of 5
 #: messages: an executor stalled for 0.1 s (a loaded Pi) would otherwise lose frames.
 SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -101,6 +103,9 @@ class EstimatorNode(Node):
         self._last_flagged = {}
         self.input_topics = settings.input_topics
         self.bad_frame_messages = 0
+        # Updates that raised: a bug or an input nobody foresaw costs its frame, not the node.
+        self.update_errors = 0
+        self._update_errors_reported = 0
         # Monotonic times (s) of the last frame and of the last "no frames" estimate.
         self._last_frame_s = None
         self._last_lost_s = None
@@ -212,11 +217,24 @@ class EstimatorNode(Node):
             self._last_frame_s, self._last_lost_s = time.monotonic(), None
         for frame in frames:
             start = time.perf_counter()
-            self._latest = self.estimator.update(frame)
+            try:
+                estimate_set = self.estimator.update(frame)
+            except Exception as error:  # noqa: B902 - no frame may stop the estimates
+                self._update_failed(error, frame.stamp_ns)
+                continue
             self._latencies_s.append(time.perf_counter() - start)
+            self._latest = estimate_set
             self._last_flagged = self._latest.flagged()
             if self.publish_rate_hz == 0:
                 self._publish(self._latest)
+
+    def _update_failed(self, error, stamp_ns):
+        """Count and log an update that raised; its frame publishes nothing."""
+        self.update_errors += 1
+        self.get_logger().error(
+            f'estimate update failed on the frame stamped {stamp_ns} ns ({error!r}); '
+            f'{self.update_errors} so far, estimating goes on',
+            throttle_duration_sec=UPDATE_ERROR_LOG_PERIOD_S)
 
     def _on_publish_timer(self):
         if self._latest is not None:
@@ -247,8 +265,13 @@ class EstimatorNode(Node):
     def _publish_diagnostics(self):
         counts = self.sync.counts
         latencies_ms = [1e3 * value for value in self._latencies_s]
+        new_errors = self.update_errors - self._update_errors_reported
+        self._update_errors_reported = self.update_errors
         if self.stream_lost:
             level, summary = 'ERROR', 'no frames: is the serial driver running and the cable in?'
+        elif new_errors:
+            level, summary = 'ERROR', (f'the update failed on {new_errors} frame(s) since the '
+                                       'last report (see the log)')
         elif not self.estimator.tared:
             level, summary = 'WARN', ('taring: keep the water still' if self.estimator.taring
                                       else 'not tared')
@@ -263,6 +286,7 @@ class EstimatorNode(Node):
             'late_messages': counts.late_messages,
             'input_topics': self.input_topics,
             'bad_frame_messages': self.bad_frame_messages,
+            'update_errors': self.update_errors,
             'stream_gaps': self.estimator.gaps,
             'samples_filled': self.estimator.filled_samples,
             'imu_withheld': self.estimator.imu_withheld,

@@ -4,7 +4,7 @@ The whole-frame topic ``lateral_line/frame`` on a real graph: driver out, estima
 The driver on a real pseudo-terminal publishes one frame message per board frame, with
 the stamp and the values its per-sensor messages carry and its withheld readings marked;
 two estimators, one on each input, give identical estimates for the same frames; a
-malformed frame message is counted and ignored.
+malformed frame message is counted and ignored, and so is an update that raises.
 """
 
 import math
@@ -12,6 +12,7 @@ import os
 import time
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus
 from lateral_line_estimator.driver.protocol import encode, encode_binary
 from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_estimates
@@ -177,3 +178,38 @@ def test_a_malformed_frame_message_is_counted_and_ignored(graph, small_bundle):
                     and len(collector.estimates) == 9)
     assert wait_for(lambda: collector.estimator_values().get('bad_frame_messages') == '2')
     assert collector.estimator_values()['input_topics'] == 'frame'
+
+
+def test_an_update_that_raises_costs_its_frame_and_is_counted_and_reported(graph, small_bundle):
+    node = start_estimator(graph, small_bundle)
+    collector = EstimateCollector(side_node(graph, 'collector'))
+    board = side_node(graph, 'board')
+    publisher = board.create_publisher(PointCloud2, FRAME_TOPIC, qos_profile_sensor_data)
+    assert wait_for(lambda: publisher.get_subscription_count() > 0)
+    time.sleep(0.3)
+    # The core raises once, on the sixth frame: a bug or an input nobody foresaw.
+    update, calls = node.estimator.update, []
+
+    def update_failing_once(frame):
+        calls.append(frame.stamp_ns)
+        if len(calls) == 6:
+            raise RuntimeError('injected failure')
+        return update(frame)
+
+    node.estimator.update = update_failing_once
+    frame = FrameMessage('lateral_line/array')
+    start_ns = board.get_clock().now().nanoseconds
+    for i in range(12):
+        stamp_ns_i = start_ns + i * 20_000_000
+        publisher.publish(frame.serialized(stamp_ns_i, [101325.0 + k for k in range(9)],
+                                           [True] * 9, (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), True))
+        time.sleep(0.02)
+    # Eleven estimates: the failed frame published nothing, the ones after it went on.
+    assert wait_for(lambda: len(calls) == 12 and len(collector.estimates) == 11)
+    assert calls[5] not in {stamp_ns(message.header) for message in collector.estimates}
+    assert node.update_errors == 1
+    assert wait_for(lambda: collector.estimator_values().get('update_errors') == '1')
+    reports = [status for array in collector.diagnostics for status in array.status
+               if status.name.endswith('estimator')]
+    assert any(status.level == DiagnosticStatus.ERROR and 'update failed on 1 frame'
+               in status.message for status in reports)
