@@ -150,13 +150,19 @@ def test_estimates_on_the_frame_input_equal_those_on_the_per_sensor_topics(graph
         assert len(mismatched) <= (damaged + counts['sensors'].late_messages) * 150
 
 
-def test_a_malformed_frame_message_is_counted_and_ignored(graph, small_bundle):
+def estimator_with_a_frame_publisher(graph, small_bundle):
+    """Return an estimator, a collector of its outputs, and a side node publishing frames."""
     node = start_estimator(graph, small_bundle)
     collector = EstimateCollector(side_node(graph, 'collector'))
     board = side_node(graph, 'board')
     publisher = board.create_publisher(PointCloud2, FRAME_TOPIC, qos_profile_sensor_data)
     assert wait_for(lambda: publisher.get_subscription_count() > 0)
     time.sleep(0.3)
+    return node, collector, board, publisher
+
+
+def test_a_malformed_frame_message_is_counted_and_ignored(graph, small_bundle):
+    node, collector, board, publisher = estimator_with_a_frame_publisher(graph, small_bundle)
     wrong = PointCloud2(height=1, width=1, point_step=8, row_step=8,
                         fields=[PointField(name='pressure', offset=0,
                                            datatype=PointField.FLOAT64, count=1)])
@@ -181,12 +187,7 @@ def test_a_malformed_frame_message_is_counted_and_ignored(graph, small_bundle):
 
 
 def test_an_update_that_raises_costs_its_frame_and_is_counted_and_reported(graph, small_bundle):
-    node = start_estimator(graph, small_bundle)
-    collector = EstimateCollector(side_node(graph, 'collector'))
-    board = side_node(graph, 'board')
-    publisher = board.create_publisher(PointCloud2, FRAME_TOPIC, qos_profile_sensor_data)
-    assert wait_for(lambda: publisher.get_subscription_count() > 0)
-    time.sleep(0.3)
+    node, collector, board, publisher = estimator_with_a_frame_publisher(graph, small_bundle)
     # The core raises once, on the sixth frame: a bug or an input nobody foresaw.
     update, calls = node.estimator.update, []
 
