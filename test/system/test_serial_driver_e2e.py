@@ -197,8 +197,10 @@ def test_driver_process_resumes_after_an_unplug_and_stops_cleanly(boards, tmp_pa
         # SIGUSR1 writes the node's stacks to its log (what stop_children sends a hung
         # node before SIGKILL) and leaves it running.
         driver.send_signal(signal.SIGUSR1)
-        assert wait_for(lambda: 'most recent call first' in log_path.read_text(), 10)
-        assert 'run_node' in log_path.read_text() and driver.poll() is None
+        # The dump is written thread by thread, the main thread (in run_node) last: wait
+        # for it rather than for the first thread's header.
+        assert wait_for(lambda: 'run_node' in log_path.read_text(), 10)
+        assert driver.poll() is None
         driver.send_signal(signal.SIGTERM)
         assert driver.wait(timeout=10) == 0
     finally:
