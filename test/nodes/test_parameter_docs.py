@@ -1,0 +1,83 @@
+"""Each node's parameter table in docs/ lists its parameters with their defaults and ranges."""
+
+from pathlib import Path
+import re
+
+from lateral_line_estimator.estimation.settings import DEFAULTS, ESTIMATOR_PARAMETERS
+from lateral_line_estimator.nodes import bag_replay, serial_driver
+import pytest
+
+DOCS = Path(__file__).resolve().parents[2] / 'docs'
+#: A number in a table cell: digits with thousands commas, a sign, a decimal part.
+_NUMBER = re.compile(r'-?[\d,]*\d(?:\.\d+)?')
+_COUNTS = {'nine': 9}
+
+
+def parameter_table(doc):
+    """Return {name: {column: cell}} of the table in ``doc`` headed ``| parameter |``."""
+    lines = (DOCS / doc).read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith('| parameter |'))
+    columns = [cell.strip() for cell in lines[start].strip('|').split('|')]
+    rows = {}
+    for line in lines[start + 2:]:
+        if not line.startswith('|'):
+            break
+        cells = [cell.strip() for cell in line.strip('|').split('|')]
+        rows[cells[0].strip('`')] = dict(zip(columns, cells))
+    return rows
+
+
+def numbers(cell):
+    return [float(text.replace(',', '')) for text in _NUMBER.findall(cell)]
+
+
+def documents_default(cell, default):
+    """Return True when ``cell`` (a table's default column) states ``default``."""
+    if isinstance(default, bool):
+        return cell.strip('`') == str(default).lower()
+    if isinstance(default, (int, float)):
+        return numbers(cell)[:1] == [float(default)]
+    if isinstance(default, str):
+        return cell.strip('`') == (default or "''") or (not default and '(required)' in cell)
+    if not default:
+        return cell.startswith('[]') or cell.strip('`') == '[]'
+    repeated = re.fullmatch(r'(\w+) times (\S+)', cell)
+    if repeated:  # one value per sensor, such as the nine pressure variances
+        count, value = repeated.groups()
+        return _COUNTS.get(count) == len(default) and set(default) == {float(value)}
+    return numbers(cell) == [float(value) for value in default]
+
+
+def node_parameters(node):
+    if node == 'estimator':
+        return [(info.name, getattr(DEFAULTS, info.name), info.bounds, info.runtime)
+                for info in ESTIMATOR_PARAMETERS]
+    module = {'serial_driver': serial_driver, 'bag_replay': bag_replay}[node]
+    return [(parameter.name, parameter.default, parameter.bounds, parameter.runtime)
+            for parameter in module.PARAMETERS]
+
+
+@pytest.mark.parametrize('node, doc', [('estimator', 'estimator.md'),
+                                       ('serial_driver', 'driver.md'),
+                                       ('bag_replay', 'bags.md')])
+def test_the_docs_table_matches_the_declared_parameters(node, doc):
+    table = parameter_table(doc)
+    declared = node_parameters(node)
+    assert list(table) == [name for name, *_ in declared]
+    for name, default, bounds, runtime in declared:
+        row = table[name]
+        assert documents_default(row['default'], default), (name, row['default'], default)
+        if bounds is not None:
+            assert numbers(row['range']) == [float(bound) for bound in bounds], (name, row)
+        if 'at run time' in row:
+            assert (row['at run time'] == '**applied**') == runtime, (name, row)
+
+
+@pytest.mark.parametrize('cell, default, documented', [
+    ('0.5', 0.5, True), ('0.05', 0.5, False), ('100,000', 100000, True),
+    ('`median`', 'median', True), ("`''`", '', True), ('`x`', 'y', False),
+    ('true', True, True), ('false', True, False), ('[] (all)', [], True),
+    ('nine times 1.44', [1.44] * 9, True), ('nine times 1.2', [1.44] * 9, False),
+])
+def test_a_default_cell_is_read_as_written(cell, default, documented):
+    assert documents_default(cell, default) == documented
