@@ -1,16 +1,28 @@
-"""Each node's parameter table in docs/ lists its parameters with their defaults and ranges."""
+"""
+The node reference in docs/ matches the nodes: parameter tables and diagnostics keys.
+
+Each node's parameter table lists its parameters in declaration order with their
+defaults, ranges and run-time flag; each diagnostics section names every key the node
+publishes, and no other.
+"""
 
 from pathlib import Path
 import re
 
+from lateral_line_estimator.driver.serial_link import LinkSettings, SerialLink
 from lateral_line_estimator.estimation.settings import DEFAULTS, ESTIMATOR_PARAMETERS
 from lateral_line_estimator.nodes import bag_replay, serial_driver
 import pytest
+
+from support.ros_graph import EstimateCollector, side_node, start_estimator, wait_for
 
 DOCS = Path(__file__).resolve().parents[2] / 'docs'
 #: A number in a table cell: digits with thousands commas, a sign, a decimal part.
 _NUMBER = re.compile(r'-?[\d,]*\d(?:\.\d+)?')
 _COUNTS = {'nine': 9}
+#: A name in backticks: a key, a parameter, a flag.
+_CODE = re.compile(r'`([a-z_0-9]+)`')
+_PARENTHESES = re.compile(r'\([^()]*\)')
 
 
 def parameter_table(doc):
@@ -81,3 +93,30 @@ def test_the_docs_table_matches_the_declared_parameters(node, doc):
 ])
 def test_a_default_cell_is_read_as_written(cell, default, documented):
     assert documents_default(cell, default) == documented
+
+
+def documented_keys(doc, start, end):
+    """
+    Return the backticked names of ``doc`` between the texts ``start`` and ``end``.
+
+    Parenthesised text is left out: it explains a key (its values, its unit).
+    """
+    text = (DOCS / doc).read_text()
+    section = text[text.index(start):]
+    return set(_CODE.findall(_PARENTHESES.sub('', section[:section.index(end)])))
+
+
+def test_the_driver_docs_name_every_diagnostics_key(tmp_path):
+    link = SerialLink(LinkSettings(port=str(tmp_path / 'no_board')), lambda readings: None)
+    statuses = serial_driver.driver_statuses('/serial_driver', link.status(), None, 0.0)
+    link_keys, sensor_keys = (set(status['values']) for status in statuses)
+    assert documented_keys('driver.md', 'Values: `port`', '- `<node>: pressure') == link_keys
+    assert documented_keys('driver.md', 'Values: `stuck_now`', '## ') == sensor_keys
+
+
+def test_the_estimator_docs_name_every_diagnostics_key(graph, small_bundle):
+    collector = EstimateCollector(side_node(graph, 'docs_collector'))
+    start_estimator(graph, small_bundle)
+    assert wait_for(collector.estimator_values)
+    keys = documented_keys('estimator.md', 'Keys: `frames_complete`', 'An aggregator')
+    assert keys == set(collector.estimator_values())
