@@ -133,13 +133,17 @@ def wait_for(condition, timeout_s=10.0):
     return False
 
 
-def connected(driver, collector):
-    """Return True once the port is open and the driver knows the collector listens."""
+def subscribed(driver, collector):
+    """Return True once the driver knows the collector listens on each of its topics."""
     # The driver publishes a topic once its matched event has run, which may come after
     # the collector's subscriptions see the publisher.
-    return driver.link.status()['port_state'] == 'open' and collector.matched() and all(
-        publisher.subscriptions > 0 for publisher in (
-            *driver._pressure_publishers, driver._array_publisher, driver._imu_publisher))
+    return collector.matched() and all(publisher.subscriptions > 0 for publisher in (
+        *driver._pressure_publishers, driver._array_publisher, driver._imu_publisher))
+
+
+def connected(driver, collector):
+    """Return True once the port is open and the driver knows the collector listens."""
+    return driver.link.status()['port_state'] == 'open' and subscribed(driver, collector)
 
 
 class EstimateCollector:

@@ -15,7 +15,7 @@ from lateral_line_estimator.driver.protocol import make_parser
 from lateral_line_estimator.nodes.diagnostics import values_of
 import numpy as np
 import pytest
-from support.ros_graph import connected, RosGraph, wait_for
+from support.ros_graph import connected, RosGraph, subscribed, wait_for
 
 BOARD = [sys.executable, '-m', 'lateral_line_estimator.commands.virtual_stm32', '--lead-in-s',
          '0.5']
@@ -65,6 +65,22 @@ def received_seqs(collector, sent):
             for array, imu in zip(collector.arrays, collector.imu, strict=True)]
 
 
+def driver_on(graph, collector, board_path, tmp_path, **parameters):
+    """
+    Start a driver whose port appears only once the collector has matched its topics.
+
+    A driver on the board's port from the start reads frames while the matched events
+    are still on their way, and counts frames that reached no topic, or only some: under
+    load the totals then differ by a frame. The port is a symlink made after matching.
+    """
+    port = tmp_path / 'port'
+    driver = graph.driver(port=str(port), reconnect_period_s=0.05, **parameters)
+    assert wait_for(lambda: subscribed(driver, collector))
+    port.symlink_to(board_path)
+    assert wait_for(lambda: connected(driver, collector))
+    return driver
+
+
 def settle(driver, collector, arrays=True):
     """Wait for the board's exit to reach the driver and all messages the collector."""
     assert wait_for(lambda: driver.link.status()['port_state'] == 'waiting for port')
@@ -79,8 +95,7 @@ def test_every_frame_arrives_with_the_values_sent(graph, boards, tmp_path):  # n
     process, path, stats_path, sent_log = boards(tmp_path, '--duration', '4',
                                                  '--state', 'A=0.4')
     collector = graph.collector()
-    driver = graph.driver(port=path, diagnostics_period_s=0.25)
-    assert wait_for(lambda: connected(driver, collector))
+    driver = driver_on(graph, collector, path, tmp_path, diagnostics_period_s=0.25)
     stats = finish(process, stats_path)
     sent = sent_frames(sent_log)
     first, last = stats['first_sent_seq'], stats['last_sent_seq']
@@ -118,8 +133,7 @@ def test_injected_faults_show_in_the_diagnostics_counters(graph, boards,  # noqa
         '--corrupt-byte-rate', '0.0005', '--garbage-burst-rate', '4',
         '--garbage-burst-bytes', '48')
     collector = graph.collector()
-    driver = graph.driver(port=path, diagnostics_period_s=0.25)
-    assert wait_for(lambda: connected(driver, collector))
+    driver = driver_on(graph, collector, path, tmp_path, diagnostics_period_s=0.25)
     stats = finish(process, stats_path)
     values = settle(driver, collector)
     seqs = received_seqs(collector, sent_frames(sent_log))
@@ -148,8 +162,8 @@ def test_stuck_and_flagged_sensors_are_withheld(graph, boards, tmp_path):  # noq
         tmp_path, '--duration', '3', '--stuck-sensor', 'PL2', '--stuck-at-s', '1',
         '--invalid-sensor', 'PR3')
     collector = graph.collector()
-    driver = graph.driver(port=path, diagnostics_period_s=0.25, stuck_frames=10)
-    assert wait_for(lambda: connected(driver, collector))
+    driver = driver_on(graph, collector, path, tmp_path, diagnostics_period_s=0.25,
+                       stuck_frames=10)
     finish(process, stats_path)
     settle(driver, collector, arrays=False)
     frames = driver.link.status()['frames']
