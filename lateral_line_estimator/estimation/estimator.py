@@ -237,7 +237,8 @@ class OnlineEstimator:
     ``tare_at_start`` a tare starts with the first frame; otherwise estimates stay
     ``NOT_TARED`` until :meth:`request_tare`. A stamp more than
     ``max_gap_s`` (s) after the previous one (the stream stopped: a cable, a restarted
-    driver) restarts the feature windows and aggregation, counted in :attr:`gaps`.
+    driver) or before it (a new stream: a looped bag, a clock stepped back) restarts the
+    feature windows and aggregation, counted in :attr:`gaps`; the tare is kept.
 
     Windows are time, not frame counts: a shorter gap that holds missing sample periods
     (lost or rejected frames: ``round(gap * rate_hz) - 1`` of them) is filled before
@@ -351,7 +352,7 @@ class OnlineEstimator:
         self._std_scale = np.array([model.uncertainty.scale for model in heads])
         self._std_floor = np.array([model.uncertainty.floor for model in heads])
         self.max_gap_ns = int(max_gap_s * 1e9)
-        #: Stream gaps longer than ``max_gap_s`` seen so far.
+        #: Stream gaps (or jumps back) longer than ``max_gap_s`` seen so far.
         self.gaps = 0
         self._last_stamp_ns = None
         self._period_ns = 1e9 / settings.rate_hz
@@ -432,7 +433,8 @@ class OnlineEstimator:
         """Take one :class:`SensorFrame` and return the :class:`EstimateSet` for its stamp."""
         if self._last_stamp_ns is not None:
             gap_ns = frame.stamp_ns - self._last_stamp_ns
-            if gap_ns > self.max_gap_ns:
+            # A jump back as long is a new stream (a looped bag, a stepped clock).
+            if abs(gap_ns) > self.max_gap_ns:
                 self.gaps += 1
                 self._restart_windows()
             elif self._last_raw is not None:

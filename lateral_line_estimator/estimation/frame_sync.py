@@ -25,6 +25,11 @@ a sensor the driver withholds must reach the estimator as missing, not as a froz
   invalid IMU); the estimator flags what needs it. A frame with no pressure at all is
   dropped: there is nothing honest to fill it with.
 - Messages older than the last emitted frame are late: counted and ignored.
+- A stamp more than ``max_gap_s`` older than the last emitted frame is no late message
+  but a new stream: a looped or restarted bag, a driver restarted after the host's clock
+  stepped back. Without this every frame would be late until the stamps caught up (a
+  whole bag's length, or the clock's step). The frames still waiting are dropped, the
+  hold state is cleared, and the restart is counted in ``stream_restarts``.
 """
 
 from dataclasses import dataclass
@@ -68,6 +73,7 @@ class SyncCounts:
     partial: int = 0
     dropped: int = 0
     late_messages: int = 0
+    stream_restarts: int = 0
 
 
 @dataclass
@@ -91,20 +97,28 @@ class FrameSynchronizer:
 
     ``timeout_s`` (s of the receive clock) bounds how long a frame waits for a late
     message; ``hold_frames`` is how many consecutive frames a missing source is filled
-    from its last value before it counts as withheld (see the module docstring).
+    from its last value before it counts as withheld; a stamp more than ``max_gap_s``
+    (s) before the last emitted frame starts a new stream (see the module docstring).
     """
 
     def __init__(self, timeout_s=DEFAULTS.sync_timeout_s, hold_frames=DEFAULTS.sync_hold_frames,
-                 sensors=SENSORS):
+                 max_gap_s=DEFAULTS.max_gap_s, sensors=SENSORS):
         if not timeout_s > 0:
             raise ValueError(f'timeout_s must be positive, got {timeout_s}')
         if hold_frames < 0:
             raise ValueError(f'hold_frames must be >= 0, got {hold_frames}')
+        if not max_gap_s > 0:
+            raise ValueError(f'max_gap_s must be positive, got {max_gap_s}')
         self.timeout_s = float(timeout_s)
         self.hold_frames = int(hold_frames)
+        self.max_gap_ns = int(max_gap_s * 1e9)
         self.sensors = tuple(sensors)
         self._index = {name: k for k, name in enumerate(self.sensors)}
         self.counts = SyncCounts()
+        self._start_stream()
+
+    def _start_stream(self):
+        """Forget the frames waiting and the hold state: what a new stream starts from."""
         self._pending = {}
         self._last_emitted_ns = None
         self._newest_ns = {}
@@ -159,8 +173,7 @@ class FrameSynchronizer:
         became ready, oldest first.
         """
         stamp_ns = int(stamp_ns)
-        if self._last_emitted_ns is not None and stamp_ns <= self._last_emitted_ns:
-            self.counts.late_messages += 1
+        if not self._in_stream(stamp_ns):
             return self.poll(now_s)
         ready = self._emit_older(stamp_ns)
         pressure = [float(value) for value in pressure_pa]
@@ -199,10 +212,26 @@ class FrameSynchronizer:
                 ready.append(frame)
         return ready
 
+    def _in_stream(self, stamp_ns):
+        """
+        Return False for a late message (counted); True otherwise, after a restart.
+
+        A stamp more than ``max_gap_s`` before the last emitted frame restarts the stream.
+        """
+        last = self._last_emitted_ns
+        if last is None or stamp_ns > last:
+            return True
+        if last - stamp_ns <= self.max_gap_ns:
+            self.counts.late_messages += 1
+            return False
+        self.counts.stream_restarts += 1
+        self.counts.dropped += len(self._pending)
+        self._start_stream()
+        return True
+
     def _frame_for(self, stamp_ns, now_s, source):
         stamp_ns = int(stamp_ns)
-        if self._last_emitted_ns is not None and stamp_ns <= self._last_emitted_ns:
-            self.counts.late_messages += 1
+        if not self._in_stream(stamp_ns):
             return None
         self._newest_ns[source] = max(stamp_ns, self._newest_ns.get(source, stamp_ns))
         if stamp_ns not in self._pending:

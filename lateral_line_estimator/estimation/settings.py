@@ -63,8 +63,8 @@ ESTIMATOR_PARAMETERS = (
                   (0.5, 10.0)),
     ParameterInfo('range_margin', "fraction of each feature's training span tolerated "
                                   'outside it', (0.0, 10.0)),
-    ParameterInfo('max_gap_s', 'float (s): a longer pause between frames restarts the feature '
-                               'windows', (0.01, 60.0)),
+    ParameterInfo('max_gap_s', 'float (s): a longer pause between frames, or a jump back of '
+                               'the stamps, restarts the feature windows', (0.01, 60.0)),
     # The node polls every sync_timeout_s / 2: 10 ms keeps that at 200 Hz at most.
     ParameterInfo('sync_timeout_s', "float (s): wait for a frame's missing messages",
                   (0.01, 10.0)),
@@ -179,7 +179,8 @@ class EstimatorSettings:
 
     def sync_options(self):
         """Return the :class:`FrameSynchronizer` keyword arguments these settings give."""
-        return {'timeout_s': self.sync_timeout_s, 'hold_frames': self.sync_hold_frames}
+        return {'timeout_s': self.sync_timeout_s, 'hold_frames': self.sync_hold_frames,
+                'max_gap_s': self.max_gap_s}
 
 
 #: The settings every default comes from.

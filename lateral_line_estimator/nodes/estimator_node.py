@@ -288,6 +288,7 @@ class EstimatorNode(Node):
             'bad_frame_messages': self.bad_frame_messages,
             'update_errors': self.update_errors,
             'stream_gaps': self.estimator.gaps,
+            'stream_restarts': counts.stream_restarts,
             'samples_filled': self.estimator.filled_samples,
             'imu_withheld': self.estimator.imu_withheld,
             'sensors_withheld': ' '.join(self.sync.withheld_sensors) or 'none',

@@ -246,6 +246,21 @@ def test_a_gap_in_the_stream_restarts_the_feature_windows(bundle, recording):
                for e in lost.estimates.values())
 
 
+def test_stamps_that_jump_back_restart_the_windows_and_keep_the_tare(bundle, recording):
+    # A looped bag: the recording again, from its first stamp.
+    frames = frames_of(recording)
+    estimator = OnlineEstimator(bundle)
+    first = run(estimator, frames[:300])
+    again = run(estimator, frames[:WARMUP['f'] + 1])
+    assert estimator.gaps == 1 and estimator.tared and not estimator.taring
+    assert first[0].estimates['f'].flags == EstimateFlag.TARING
+    assert again[0].estimates['f'].flags == EstimateFlag.WARMING_UP
+    assert again[WARMUP['f']].estimates['f'].flags != EstimateFlag.WARMING_UP
+    # Stamps a few frames back (less than max_gap_s) are no new stream.
+    run(estimator, frames[WARMUP['f'] - 5:WARMUP['f'] + 5])
+    assert estimator.gaps == 1
+
+
 def test_node_parameters_translate_to_estimator_options(bundle):
     defaults = EstimatorSettings.from_parameters({'tare_samples': 0, 'smoothing_sigma_s': 0.0,
                                                   'states': [], 'aggregation': 'mean'})

@@ -1,4 +1,4 @@
-"""Frame assembly by exact stamp: complete, held, withheld, dropped and late messages."""
+"""Frame assembly by exact stamp: complete, held, withheld, dropped, late messages, restarts."""
 
 from lateral_line_estimator.estimation.frame_sync import FrameSynchronizer
 from lateral_line_estimator.layout import SENSORS
@@ -138,6 +138,36 @@ def test_invalid_settings_are_refused():
         FrameSynchronizer(timeout_s=0.0)
     with pytest.raises(ValueError, match='hold_frames'):
         FrameSynchronizer(hold_frames=-1)
+    with pytest.raises(ValueError, match='max_gap_s'):
+        FrameSynchronizer(max_gap_s=0.0)
+
+
+def test_stamps_that_jump_back_past_max_gap_start_a_new_stream():
+    # A looped bag: the same 60 frames twice. Without the restart the second pass would
+    # be late from its first message to its last.
+    sync = FrameSynchronizer(timeout_s=0.1, hold_frames=2, max_gap_s=0.5)
+    first = [frame for step in range(60) for frame in feed(sync, step, 0.02 * step)]
+    # The last frame of the first pass is still waiting for its PL1 when the bag restarts.
+    feed(sync, 60, 1.25, skip=('PL1',))
+    second = [frame for step in range(60) for frame in feed(sync, step, 1.3 + 0.02 * step)]
+    assert len(first) == len(second) == 60
+    assert [frame.stamp_ns for frame in second] == [frame.stamp_ns for frame in first]
+    assert sync.counts.stream_restarts == 1 and sync.counts.late_messages == 0
+    assert sync.counts.dropped == 1  # the frame that was waiting
+    # A jump back shorter than max_gap_s is a late message, as before.
+    assert feed(sync, 40, 2.6) == []
+    assert sync.counts.late_messages == 10 and sync.counts.stream_restarts == 1
+
+
+def test_a_new_stream_holds_nothing_from_the_old_one():
+    sync = FrameSynchronizer(timeout_s=0.1, hold_frames=5, max_gap_s=0.5)
+    for step in range(100, 110):
+        assert len(sync.add_frame(*whole_frame(step), 0.0)) == 1
+    frame, = sync.add_frame(*whole_frame(0, skip=('PR2',), imu=False), 0.1)
+    # Within a stream PR2 and the IMU would be held from frame 109; across a restart
+    # there is nothing of this stream to hold them from.
+    assert np.isnan(frame.pressure_pa[SENSORS.index('PR2')])
+    assert np.isnan(frame.accel_mps2).all() and sync.counts.stream_restarts == 1
 
 
 def whole_frame(step, skip=(), imu=True):

@@ -278,6 +278,33 @@ def test_the_bag_as_whole_frames_into_the_estimator_node_equals_evaluate(graph, 
     check_equals_evaluate(estimator, listener, bag_bundle, sweep_bag, settings)
 
 
+def test_a_looped_bag_is_estimated_on_every_pass(graph, bag_bundle, short_bag):
+    """Each pass starts at the bag's first stamp again: a new stream, not late messages."""
+    estimator, _ = estimator_as_launched(graph, bag_bundle, 'sensors')
+    listener = Listener(graph, [(PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
+    replay = replay_node(graph, short_bag, rate=2.0, start_delay_s=0.5, loop=True,
+                         topics=SENSOR_TOPICS)
+    assert wait_for(lambda: listener.matched() and all(
+        publisher.get_subscription_count() > 0
+        for publisher in replay.publishers_by_topic.values()))
+    replay.start()
+    assert wait_for(lambda: replay.loops >= 2, 30)
+    graph.executor.remove_node(replay)
+    graph.nodes.remove(replay)
+    replay.destroy_node()
+    time.sleep(0.3)  # the last messages on their way
+    first_stamp, last_stamp = (stamp for stamp, *_ in bag_frames(short_bag)[::SHORT_FRAMES - 1])
+    in_bag = [stamp_ns(pose.header) for pose in listener.received['relative_pose']
+              if first_stamp <= stamp_ns(pose.header) <= last_stamp]
+    passes = 1 + sum(later < earlier for earlier, later in zip(in_bag, in_bag[1:]))
+    counts = estimator.sync.counts
+    assert passes >= 2 and counts.stream_restarts == estimator.estimator.gaps == passes - 1
+    # Every pass estimated, the last perhaps in part, but for frames whose messages the
+    # best-effort transport dropped.
+    assert len(in_bag) >= 0.98 * 2 * SHORT_FRAMES
+    assert counts.late_messages <= 0.02 * len(in_bag) * len(SENSOR_TOPICS)
+
+
 def test_params_yaml_holds_every_parameter_with_its_default(graph, short_bag):
     params = yaml.safe_load((Path(__file__).parents[2] / 'config' / 'params.yaml').read_text())
     assert params['/**/bag_replay']['ros__parameters'] == {

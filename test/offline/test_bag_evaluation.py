@@ -174,11 +174,11 @@ def test_params_file_sets_the_estimator_like_the_node(tmp_path, capsys, bundle, 
     params = tmp_path / 'params.yaml'
     params.write_text('/**/estimator:\n  ros__parameters:\n    aggregation: none\n'
                       '    tare_samples: 0\n    smoothing_sigma_s: 0.0\n    range_margin: 0.3\n'
-                      '    sync_timeout_s: 0.2\n    sync_hold_frames: 3\n')
+                      '    sync_timeout_s: 0.2\n    sync_hold_frames: 3\n    max_gap_s: 0.8\n')
     settings = read_params_file(params)
     assert settings == EstimatorSettings(aggregation='none', range_margin=0.3,
-                                         sync_timeout_s=0.2, sync_hold_frames=3)
-    assert settings.sync_options() == {'timeout_s': 0.2, 'hold_frames': 3}
+                                         sync_timeout_s=0.2, sync_hold_frames=3, max_gap_s=0.8)
+    assert settings.sync_options() == {'timeout_s': 0.2, 'hold_frames': 3, 'max_gap_s': 0.8}
     assert cli.main(['evaluate', '--models', str(bundle.path), '--bag', str(bag), '--json',
                      '--params', str(params)]) == 0
     printed = json.loads(capsys.readouterr().out)
