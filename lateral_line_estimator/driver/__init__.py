@@ -9,8 +9,8 @@ from lateral_line_estimator.driver.protocol import (encode, Frame, FRAME_FORMATS
                                                     ParserCounters)
 from lateral_line_estimator.driver.readings import Readings, readings_from_frame
 from lateral_line_estimator.driver.serial_link import LinkSettings, SerialLink
-from lateral_line_estimator.driver.timestamps import StampSmoother
+from lateral_line_estimator.driver.timestamps import ReceiveStamps, StampSmoother
 
 __all__ = ['encode', 'Frame', 'FRAME_FORMATS', 'LinkSettings', 'make_parser',
-           'ParserCounters', 'Readings', 'readings_from_frame', 'SerialLink',
+           'ParserCounters', 'ReceiveStamps', 'Readings', 'readings_from_frame', 'SerialLink',
            'StampSmoother']

@@ -22,7 +22,8 @@ import time
 from lateral_line_estimator.driver.protocol import FRAME_FORMATS, make_parser
 from lateral_line_estimator.driver.readings import (DEFAULT_PRESSURE_VARIANCE_PA2,
                                                     readings_from_frame, StuckSensorDetector)
-from lateral_line_estimator.driver.timestamps import StampSmoother, TIMESTAMP_MODES
+from lateral_line_estimator.driver.timestamps import (ReceiveStamps, StampSmoother,
+                                                      TIMESTAMP_MODES)
 from lateral_line_estimator.layout import SENSORS
 import numpy as np
 import serial
@@ -118,7 +119,8 @@ class SerialLink:
         self._log = log or (lambda level, text: None)
         self._parser = make_parser(settings.frame_format)
         self._stuck = StuckSensorDetector(settings.stuck_frames)
-        self._smoother = StampSmoother(settings.max_clock_drift_ppm)
+        self._stamps = (StampSmoother(settings.max_clock_drift_ppm)
+                        if settings.timestamp_mode == 'smoothed' else ReceiveStamps())
         self._variance = tuple(float(value) for value in settings.pressure_variance_pa2)
         self._lock = threading.Lock()
         # Held while a callback runs; ``_closed`` under it means no callback may start.
@@ -134,7 +136,6 @@ class SerialLink:
         self._callback_errors = 0
         self._reader_errors = 0
         self._last_error_log = -math.inf
-        self._last_stamp_ns = 0
         self._last_frame_monotonic = None
         self._withheld = {reason: [0] * len(SENSORS)
                           for reason in ('board_flagged', 'out_of_range', 'stuck')}
@@ -192,7 +193,7 @@ class SerialLink:
                 'port_errors': self._port_errors,
                 **self._parser.counters.as_dict(),
                 'last_frame_age_s': age,
-                'stamp_restarts': self._smoother.restarts,
+                'stamp_restarts': self._stamps.restarts,
                 'callback_errors': self._callback_errors,
                 'reader_errors': self._reader_errors,
                 'imu_invalid_frames': self._imu_invalid,
@@ -286,7 +287,7 @@ class SerialLink:
             self._parser.reset()
             self._stuck.reset()
             self._stuck_now = (False,) * len(SENSORS)
-            self._smoother.reset()
+            self._stamps.reset()
             self._state, self._port_error = PORT_OPEN, ''
             self._opened += 1
         self._callback(self._log, 'info', f'serial port {self.settings.port} open '
@@ -320,12 +321,7 @@ class SerialLink:
             self._imu_withheld['board_flagged'] += readings.imu_board_flagged
             self._imu_withheld['out_of_range'] += readings.imu_out_of_range
             self._last_frame_monotonic = time.monotonic()
-            if self.settings.timestamp_mode == 'smoothed':
-                stamp_ns = self._smoother.stamp(receive_ns, frame.mcu_time_us)
-            else:
-                # Frames of one read share a receive time; stamps must still be unique.
-                stamp_ns = max(receive_ns, self._last_stamp_ns + 1)
-            self._last_stamp_ns = stamp_ns
+            stamp_ns = self._stamps.stamp(receive_ns, frame.mcu_time_us)
         try:
             self._callback(self._on_readings, readings, stamp_ns)
         except Exception as error:  # noqa: B902 - a consumer bug must not kill the reader

@@ -1,7 +1,7 @@
 """Receive-time smoothing with the MCU clock: jitter removed, drift followed, wrap handled."""
 
 from hypothesis import given, settings, strategies as st
-from lateral_line_estimator.driver.timestamps import StampSmoother
+from lateral_line_estimator.driver.timestamps import ReceiveStamps, StampSmoother
 import numpy as np
 
 
@@ -53,6 +53,28 @@ def test_board_reset_and_host_clock_step_restart_the_estimate():
     smoother.stamp(10_040_000_000, 20100)
     assert smoother.stamp(12_060_000_000, 40100) == 12_060_000_000
     assert smoother.restarts == 2
+
+
+def test_a_host_clock_stepped_back_is_followed_not_outrun():
+    # NTP steps the host clock back by an hour. Kept increasing, the stamps would run
+    # an hour ahead of it, 1 ns a frame apart.
+    hour_ns = 3600 * 1_000_000_000
+    for stamps in (StampSmoother(), ReceiveStamps()):
+        receive_ns, mcu_us = 10 * hour_ns, 0
+        for _ in range(100):
+            receive_ns, mcu_us = receive_ns + 20_000_000, mcu_us + 20_000
+            before = stamps.stamp(receive_ns, mcu_us)
+        receive_ns -= hour_ns
+        after = []
+        for _ in range(100):
+            receive_ns, mcu_us = receive_ns + 20_000_000, mcu_us + 20_000
+            after.append(stamps.stamp(receive_ns, mcu_us))
+        assert stamps.restarts == 1
+        assert before - after[0] > hour_ns - 100_000_000
+        assert all(stamp <= receive_ns for stamp in after)
+        np.testing.assert_allclose(np.diff(after), 20_000_000, atol=1)
+        # Frames of one read, sharing a receive time, still get distinct stamps.
+        assert stamps.stamp(receive_ns, mcu_us) > after[-1]
 
 
 def test_stamps_never_run_ahead_of_receive_time():
