@@ -63,8 +63,8 @@ LATENCY_HISTORY = 500
 WATCHDOG_CHECKS_PER_GAP = 2
 #: Seconds between two warnings about malformed frame messages.
 BAD_FRAME_LOG_PERIOD_S = 5.0
-#: Seconds between two error lines about failed updates.
-UPDATE_ERROR_LOG_PERIOD_S = 10.0
+#: Seconds between two error lines about failed updates, or warnings about restarts.
+REPEATED_LOG_PERIOD_S = 10.0
 #: Sensor-data QoS (best effort, volatile) with a 1 s queue at 50 Hz instead of 5
 #: messages: an executor stalled for 0.1 s (a loaded Pi) would otherwise lose frames.
 SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -106,6 +106,7 @@ class EstimatorNode(Node):
         # Updates that raised: a bug or an input nobody foresaw costs its frame, not the node.
         self.update_errors = 0
         self._update_errors_reported = 0
+        self._restarts_reported = 0
         # Monotonic times (s) of the last frame and of the last "no frames" estimate.
         self._last_frame_s = None
         self._last_lost_s = None
@@ -234,7 +235,7 @@ class EstimatorNode(Node):
         self.get_logger().error(
             f'estimate update failed on the frame stamped {stamp_ns} ns ({error!r}); '
             f'{self.update_errors} so far, estimating goes on',
-            throttle_duration_sec=UPDATE_ERROR_LOG_PERIOD_S)
+            throttle_duration_sec=REPEATED_LOG_PERIOD_S)
 
     def _on_publish_timer(self):
         if self._latest is not None:
@@ -267,11 +268,21 @@ class EstimatorNode(Node):
         latencies_ms = [1e3 * value for value in self._latencies_s]
         new_errors = self.update_errors - self._update_errors_reported
         self._update_errors_reported = self.update_errors
+        new_restarts = counts.stream_restarts - self._restarts_reported
+        self._restarts_reported = counts.stream_restarts
+        if new_restarts:
+            self.get_logger().warning(
+                f'frame stamps jumped back by more than max_gap_s {new_restarts} time(s): '
+                'a new stream each time (a looped bag, a clock stepped back, or two '
+                'publishers on one topic?)', throttle_duration_sec=REPEATED_LOG_PERIOD_S)
         if self.stream_lost:
             level, summary = 'ERROR', 'no frames: is the serial driver running and the cable in?'
         elif new_errors:
             level, summary = 'ERROR', (f'the update failed on {new_errors} frame(s) since the '
                                        'last report (see the log)')
+        elif new_restarts:
+            level, summary = 'WARN', (f'the stream restarted {new_restarts} time(s) since the '
+                                      'last report: its stamps jumped back')
         elif not self.estimator.tared:
             level, summary = 'WARN', ('taring: keep the water still' if self.estimator.taring
                                       else 'not tared')

@@ -17,11 +17,13 @@ import sys
 import time
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lateral_line_estimator.estimation.bundle import load_bundle
 from lateral_line_estimator.estimation.settings import read_params_file
 from lateral_line_estimator.layout import NOMINAL, SENSORS
 from lateral_line_estimator.nodes.bag_replay import BagReplayNode, PARAMETERS
+from lateral_line_estimator.nodes.diagnostics import DIAGNOSTICS_TOPIC
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
 from lateral_line_estimator.nodes.estimator_node import EstimatorNode
 from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC, FrameMessage
@@ -281,7 +283,8 @@ def test_the_bag_as_whole_frames_into_the_estimator_node_equals_evaluate(graph, 
 def test_a_looped_bag_is_estimated_on_every_pass(graph, bag_bundle, short_bag):
     """Each pass starts at the bag's first stamp again: a new stream, not late messages."""
     estimator, _ = estimator_as_launched(graph, bag_bundle, 'sensors')
-    listener = Listener(graph, [(PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
+    listener = Listener(graph, [(PoseWithCovarianceStamped, 'relative_pose', RELIABLE),
+                                (DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)])
     replay = replay_node(graph, short_bag, rate=2.0, start_delay_s=0.5, loop=True,
                          topics=SENSOR_TOPICS)
     assert wait_for(lambda: listener.matched() and all(
@@ -303,6 +306,10 @@ def test_a_looped_bag_is_estimated_on_every_pass(graph, bag_bundle, short_bag):
     # best-effort transport dropped.
     assert len(in_bag) >= 0.98 * 2 * SHORT_FRAMES
     assert counts.late_messages <= 0.02 * len(in_bag) * len(SENSOR_TOPICS)
+    # The diagnostics say so, once a report follows a restart.
+    assert wait_for(lambda: any(
+        status.level == DiagnosticStatus.WARN and 'restarted' in status.message
+        for array in listener.received[DIAGNOSTICS_TOPIC] for status in array.status), 3)
 
 
 def test_params_yaml_holds_every_parameter_with_its_default(graph, short_bag):
