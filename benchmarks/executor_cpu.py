@@ -65,7 +65,8 @@ def child(kind):
 def measure(kind, rate_hz, seconds):
     """Run one executor's child, feed it, return its figures."""
     from geometry_msgs.msg import PoseWithCovarianceStamped
-    from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC, FrameMessage
+    from lateral_line_estimator.frame_record import FRAME_TOPIC
+    from lateral_line_estimator.nodes.frame_message import FrameMessage
     from lateral_line_estimator.nodes.service_call import call
     import rclpy
     from rclpy.executors import SingleThreadedExecutor

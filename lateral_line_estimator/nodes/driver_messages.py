@@ -8,8 +8,9 @@ only when the IMU is; so no NaN or inf ever reaches a topic. The whole-frame
 written as 0): see ``nodes.frame_message``.
 """
 
+from lateral_line_estimator.frame_record import FRAME_ID_LEAF
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
-from lateral_line_estimator.nodes.frame_message import FRAME_ID_LEAF, FrameMessage
+from lateral_line_estimator.nodes.frame_message import FrameMessage
 from sensor_msgs.msg import FluidPressure, Imu
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 

@@ -38,12 +38,12 @@ from lateral_line_estimator.estimation.estimator import OnlineEstimator
 from lateral_line_estimator.estimation.frame_sync import FrameSynchronizer
 from lateral_line_estimator.estimation.settings import (DEFAULTS, ESTIMATOR_PARAMETERS,
                                                         EstimatorSettings)
+from lateral_line_estimator.frame_record import FRAME_TOPIC, FrameError
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTICS_TOPIC
 from lateral_line_estimator.nodes.estimate_messages import (EstimateSerializer,
                                                             relative_states_message)
-from lateral_line_estimator.nodes.frame_message import (
-    decode_serialized_frame, FRAME_TOPIC, FrameError)
+from lateral_line_estimator.nodes.frame_message import decode_serialized_frame
 from lateral_line_estimator.nodes.matched_publisher import MatchedPublisher
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node

@@ -28,11 +28,11 @@ from lateral_line_estimator.driver.serial_link import (BAUD_RATE_BOUNDS, CLOCK_D
                                                        LinkSettings, PORT_OPEN,
                                                        RECONNECT_PERIOD_S_BOUNDS, SerialLink,
                                                        STUCK_FRAMES_BOUNDS)
+from lateral_line_estimator.frame_record import FRAME_TOPIC
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS
 from lateral_line_estimator.nodes.diagnostics import diagnostic_array, DIAGNOSTICS_TOPIC
 from lateral_line_estimator.nodes.driver_messages import DriverMessages
 from lateral_line_estimator.nodes.estimate_messages import stamp_to_time
-from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC
 from lateral_line_estimator.nodes.matched_publisher import MatchedPublisher
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 from lateral_line_estimator.nodes.run import run_node

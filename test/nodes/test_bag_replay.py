@@ -21,12 +21,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lateral_line_estimator.estimation.bundle import load_bundle
 from lateral_line_estimator.estimation.settings import read_params_file
+from lateral_line_estimator.frame_record import FRAME_TOPIC
 from lateral_line_estimator.layout import NOMINAL, SENSORS
 from lateral_line_estimator.nodes.bag_replay import BagReplayNode, PARAMETERS
 from lateral_line_estimator.nodes.diagnostics import DIAGNOSTICS_TOPIC
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
 from lateral_line_estimator.nodes.estimator_node import EstimatorNode
-from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC, FrameMessage
+from lateral_line_estimator.nodes.frame_message import FrameMessage
 from lateral_line_estimator.offline.bag_evaluation import estimate_bag
 from lateral_line_estimator.offline.bag_recording import record_bag, RecordSettings
 from lateral_line_estimator.offline.bagio import BagReader, IMU_TOPIC, PRESSURE_TOPICS

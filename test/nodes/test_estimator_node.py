@@ -10,12 +10,13 @@ import threading
 import time
 
 from lateral_line_estimator.estimation.estimator import EstimateFlag
+from lateral_line_estimator.frame_record import FRAME_TOPIC
 from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS, STATES
 from lateral_line_estimator.nodes.estimate_messages import (decode_relative_estimates,
                                                             decode_relative_states, INVALID_STD,
                                                             NOT_ESTIMATED, UNOBSERVED_VARIANCE)
 from lateral_line_estimator.nodes.estimator_node import EstimatorNode
-from lateral_line_estimator.nodes.frame_message import FRAME_TOPIC, FrameMessage
+from lateral_line_estimator.nodes.frame_message import FrameMessage
 from lateral_line_estimator.paths import default_models_dir
 import numpy as np
 import pytest

@@ -14,9 +14,10 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
 from lateral_line_estimator.driver.protocol import encode, encode_binary
+from lateral_line_estimator.frame_record import decode_frame, FRAME_TOPIC
 from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_estimates
-from lateral_line_estimator.nodes.frame_message import decode_frame, FRAME_TOPIC, FrameMessage
+from lateral_line_estimator.nodes.frame_message import FrameMessage
 from lateral_line_estimator.sim.board import board_frames
 import numpy as np
 from rclpy.qos import qos_profile_sensor_data

@@ -10,9 +10,10 @@ frame, and on every damaged message accept or refuse alike.
 import random
 
 from builtin_interfaces.msg import Time
+from lateral_line_estimator import frame_record
+from lateral_line_estimator.frame_record import decode_frame, FrameError
 from lateral_line_estimator.nodes import frame_message
-from lateral_line_estimator.nodes.frame_message import (decode_frame, decode_serialized_frame,
-                                                        FrameError, FrameMessage)
+from lateral_line_estimator.nodes.frame_message import decode_serialized_frame, FrameMessage
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -45,6 +46,11 @@ def reference(data):
         return decode_frame(deserialize_message(data, PointCloud2))
     except (RuntimeError, FrameError) as error:
         return type(error)
+
+
+def test_the_record_datatypes_are_sensor_msgs_point_field_constants():
+    # frame_record needs no ROS, so it writes them as numbers.
+    assert (frame_record.FLOAT64, frame_record.UINT8) == (PointField.FLOAT64, PointField.UINT8)
 
 
 @pytest.mark.parametrize('frame_id', FRAME_IDS)
