@@ -17,6 +17,7 @@ import sys
 
 from lateral_line_estimator.estimation.bundle import load_bundle
 from lateral_line_estimator.estimation.settings import read_params_file
+from lateral_line_estimator.frame_record import FRAME_TOPIC
 from lateral_line_estimator.layout import STATE_SPECS, STATES
 from lateral_line_estimator.offline.bag_evaluation import (evaluate_bag, json_safe,
                                                            tare_frames_with_flow)
@@ -101,9 +102,12 @@ def _coverage_columns(metrics):
 
 def _print_report(estimates, results, bundle, out):
     counts = estimates.sync_counts
+    source = FRAME_TOPIC if estimates.input_topics == 'frame' else 'the per-sensor topics'
+    bad = (f', {estimates.bad_frame_messages} frame messages skipped'
+           if estimates.bad_frame_messages else '')
     print(f'{estimates.bag} (namespace {estimates.namespace or "/"}): '
-          f'{len(estimates.stamp_ns)} frames ({counts.complete} complete, {counts.partial} '
-          f'partial, {counts.dropped} dropped)', file=out)
+          f'{len(estimates.stamp_ns)} frames from {source} ({counts.complete} complete, '
+          f'{counts.partial} partial, {counts.dropped} dropped{bad})', file=out)
     if bundle.simulated:
         print('models trained on simulated data', file=out)
     if not estimates.has_truth:

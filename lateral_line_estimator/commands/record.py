@@ -4,7 +4,8 @@
 The simulator runs a schedule, a sweep of one state through its study grid, or one held
 state, and its samples take the robot's path: board frame, binary encoding, the
 driver's parser, readings and stamps. The bag holds the nine ``pressure/<sensor>``
-topics and ``imu/data_raw`` (sensor-data QoS) and the ground truth
+topics and ``imu/data_raw`` (sensor-data QoS), or the driver's whole-frame
+``lateral_line/frame``, or both (``--input-topics``), and the ground truth
 ``ground_truth/relative_states`` and ``ground_truth/flow_on`` (reliable); docs/bags.md
 describes it. Every session starts with still water (flow and fin stopped), marked by
 ``flow_on`` false, so that the estimator's tare sees still water.
@@ -15,10 +16,10 @@ import math
 from pathlib import Path
 import sys
 
-from lateral_line_estimator.layout import state_from_assignments, STATE_SPECS, STATES
+from lateral_line_estimator.layout import SENSORS, state_from_assignments, STATE_SPECS, STATES
 from lateral_line_estimator.offline.bag_recording import (DEFAULT_START_TIME_NS, MAX_DURATION_S,
                                                           record_bag, RecordSettings, truncated)
-from lateral_line_estimator.offline.bagio import PRESSURE_TOPICS, STORAGES
+from lateral_line_estimator.offline.bagio import INPUTS, STORAGES
 from lateral_line_estimator.sim import SimConfig
 from lateral_line_estimator.sim.schedule import Schedule
 from tqdm import tqdm
@@ -59,6 +60,9 @@ def register(subparsers):
                         help='rosbag2 storage (MCAP chunks are zstd-compressed)')
     parser.add_argument('--namespace', default='',
                         help='robot namespace of every topic (e.g. /fish2)')
+    parser.add_argument('--input-topics', nargs='+', choices=INPUTS, default=['sensors'],
+                        help="the frames' topics: 'sensors' (pressure/<sensor> and "
+                             "imu/data_raw), 'frame' (lateral_line/frame) or both")
     parser.add_argument('--sim-config', type=Path, help='YAML overrides of SimConfig')
     parser.add_argument('--start-time-s', type=float, default=DEFAULT_START_TIME_NS * 1e-9,
                         help='stamp of the first frame, s since the Unix epoch (fixed by '
@@ -116,7 +120,7 @@ def run(args):
               "estimator's tare", file=sys.stderr)
     settings = RecordSettings(
         rate_hz=args.rate_hz, seed=args.seed, storage=args.storage, namespace=args.namespace,
-        start_time_ns=round(args.start_time_s * 1e9),
+        start_time_ns=round(args.start_time_s * 1e9), input_topics=tuple(args.input_topics),
         sim_config=SimConfig.from_yaml(args.sim_config) if args.sim_config else SimConfig())
     frames = round(schedule.duration_s * args.rate_hz)
     with tqdm(total=frames, desc='record', unit='frame', file=sys.stderr,
@@ -129,7 +133,7 @@ def run(args):
             print(f'record: interrupted before the first frame; no bag at {args.out}',
                   file=sys.stderr)
             return 130
-    if not sum(summary['messages'][topic] for topic in PRESSURE_TOPICS.values()):
+    if summary['frames'] and summary['withheld_readings'] == len(SENSORS) * summary['frames']:
         print(f'warning: {args.out} holds no pressure message: the driver withheld every '
               'reading (outside the MS5803-01BA range 1000-130000 Pa at this depth or '
               'distance?)', file=sys.stderr)

@@ -5,8 +5,10 @@ The bag's sensor messages go, in log order, through the node's
 ``estimation.frame_sync.FrameSynchronizer`` (with the log time as the receive clock)
 into ``estimation.estimator.OnlineEstimator`` with the node's settings
 (``estimation.settings.EstimatorSettings``), so the estimates equal those the
-``estimator`` node publishes
-when the bag is replayed into it (test_bag_replay.py checks it). ``lateral-line evaluate
+``estimator`` node publishes when the bag is replayed into it (test_bag_replay.py
+checks it). The frames come from the input the settings' ``input_topics`` names (the
+driver's whole-frame topic by default) when the bag holds it, else from the other one:
+a bag recorded on the robot may hold either or both. ``lateral-line evaluate
 --bag`` takes the node's parameters from the ``/**/estimator`` section of
 config/params.yaml, the file the launch file gives the node.
 
@@ -48,7 +50,9 @@ class BagEstimates:
     truth message hold NaN and False); ``sync_counts`` the synchroniser's counts;
     ``settle_frames`` {state: frames after the flow starts whose windows still reach
     into still water}; ``experts`` {state: (n,) str}, with a mixture bundle the expert
-    that answered each frame ('' where none did), else None.
+    that answered each frame ('' where none did), else None; ``input_topics`` the input
+    the frames came from ('frame' or 'sensors') and ``bad_frame_messages`` the messages
+    on the frame topic that were no frame record (skipped, as the node does).
     """
 
     bag: str
@@ -62,6 +66,8 @@ class BagEstimates:
     sync_counts: object
     settle_frames: dict
     experts: dict = None
+    input_topics: str = 'sensors'
+    bad_frame_messages: int = 0
 
     @property
     def time_s(self):
@@ -86,6 +92,7 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
     estimator = OnlineEstimator(bundle, **settings.estimator_options())
     sync = FrameSynchronizer(**settings.sync_options())
     results, truth, flow_on, experts = [], {}, {}, []
+    bad_frame_messages = 0
 
     def consume(ready):
         for frame in ready:
@@ -94,13 +101,21 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
 
     with BagReader(bag_path, namespace) as bag:
         resolved_namespace = bag.namespace
-        for message in bag.lateral_line_messages():
+        inputs = bag.inputs
+        if not inputs:
+            raise ValueError(f'{bag_path}: no sensor frame in the bag')
+        input_topics = settings.input_topics if settings.input_topics in inputs else inputs[0]
+        for message in bag.lateral_line_messages(input_topics):
             kind, log_ns = message[0], message[1]
             now_s = log_ns * 1e-9
             if kind == 'pressure':
                 consume(sync.add_pressure(message[2], message[3], message[4], now_s))
             elif kind == 'imu':
                 consume(sync.add_imu(message[2], message[3], message[4], now_s))
+            elif kind == 'frame':
+                consume(sync.add_frame(*message[2], now_s))
+            elif kind == 'bad_frame':
+                bad_frame_messages += 1
             elif kind == 'truth':
                 truth[log_ns] = message[2]
             else:
@@ -125,7 +140,8 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
         settle_frames={s: smoothing + bundle.models[s].warmup_samples(
             estimator.settings.rate_hz) + estimator.aggregation_samples for s in chosen},
         experts=None if not bundle.is_mixture else dict(zip(
-            chosen, np.array(experts, dtype=str).reshape(len(results), len(chosen)).T)))
+            chosen, np.array(experts, dtype=str).reshape(len(results), len(chosen)).T)),
+        input_topics=input_topics, bad_frame_messages=bad_frame_messages)
 
 
 def _since_flow_start(flow_on):

@@ -10,7 +10,9 @@ and stamped by the driver's :class:`StampSmoother` from a receive time one
 frame transfer after the sample. The messages follow the driver's rules
 (``nodes/driver_messages.py``: withheld pressures publish nothing, an invalid IMU
 publishes nothing) and are written to the bag at their stamp, with the ground truth of
-the sample: docs/bags.md describes topics, stamps and ground truth.
+the sample: docs/bags.md describes topics, stamps and ground truth. The frames are
+written as the per-sensor topics, the whole-frame ``lateral_line/frame`` or both
+(``RecordSettings.input_topics``), as the driver publishes them.
 
 The driver's message builders use the ROS message classes; this module builds the same
 messages with the ``rosbags`` typestore so that recording needs no ROS installation
@@ -28,9 +30,12 @@ from lateral_line_estimator.driver.protocol import BinaryFrameParser, encode_bin
 from lateral_line_estimator.driver.readings import (DEFAULT_PRESSURE_VARIANCE_PA2,
                                                     readings_from_frame, StuckSensorDetector)
 from lateral_line_estimator.driver.timestamps import StampSmoother
+from lateral_line_estimator.frame_record import (encode_point, FIELDS, FRAME_ID_LEAF, FRAME_TOPIC,
+                                                 RECORD)
 from lateral_line_estimator.layout import SENSOR_TOPICS, SENSORS, STATES
 from lateral_line_estimator.offline.bagio import (BagWriter, FLOW_ON_TOPIC, GROUND_TRUTH_TOPIC,
-                                                  IMU_TOPIC, PRESSURE_TOPICS, RECORDED_TOPICS,
+                                                  IMU_TOPIC, INPUTS, POINT_CLOUD2,
+                                                  PRESSURE_TOPICS, recorded_topics,
                                                   relative_states_message, TYPESTORE)
 from lateral_line_estimator.sim import FlumeSimulator, SimConfig
 from lateral_line_estimator.sim.board import board_frames
@@ -56,7 +61,9 @@ class RecordSettings:
     ``rate_hz`` the board's frame rate (Hz); ``seed`` the simulator seed; ``storage``
     'mcap' or 'sqlite3'; ``namespace`` the robot namespace of every topic;
     ``start_time_ns`` the receive time (ns) of the first frame; ``sim_config`` the
-    simulator's constants.
+    simulator's constants; ``input_topics`` the frames' topics written, of
+    ``bagio.INPUTS`` ('sensors': the nine pressure topics and the IMU's; 'frame': the
+    driver's ``lateral_line/frame``).
     """
 
     rate_hz: float = 50.0
@@ -65,6 +72,13 @@ class RecordSettings:
     namespace: str = ''
     start_time_ns: int = DEFAULT_START_TIME_NS
     sim_config: SimConfig = field(default_factory=SimConfig)
+    input_topics: tuple = ('sensors',)
+
+    def __post_init__(self):
+        unknown = [name for name in self.input_topics if name not in INPUTS]
+        if unknown or not self.input_topics:
+            raise ValueError(f'input_topics must name some of {list(INPUTS)}, got '
+                             f'{list(self.input_topics)}')
 
 
 def truncated(schedule, duration_s):
@@ -131,6 +145,20 @@ def sensor_messages(readings, stamp_ns, frame_id_prefix=FRAME_ID_PREFIX,
     return messages
 
 
+def frame_message(readings, stamp_ns, frame_id_prefix=FRAME_ID_PREFIX):
+    """Return (topic, rosbags message) of the driver's ``lateral_line/frame`` for Readings."""
+    types = TYPESTORE.types
+    point = encode_point(readings.pressure_pa, readings.pressure_valid, readings.accel_mps2,
+                         readings.gyro_radps, readings.imu_valid)
+    return FRAME_TOPIC, types[POINT_CLOUD2](
+        header=_header(stamp_ns, frame_id_prefix + FRAME_ID_LEAF), height=1, width=1,
+        fields=[types['sensor_msgs/msg/PointField'](name=spec.name, offset=spec.offset,
+                                                    datatype=spec.datatype, count=spec.count)
+                for spec in FIELDS],
+        is_bigendian=False, point_step=RECORD.size, row_step=RECORD.size,
+        data=np.frombuffer(point, dtype=np.uint8), is_dense=True)
+
+
 def ground_truth_messages(state, flow_on):
     """Return [(topic, rosbags message)] of one frame's truth: states (SI) and flow flag."""
     return [(GROUND_TRUTH_TOPIC, relative_states_message(state, np.zeros(len(STATES)))),
@@ -190,7 +218,8 @@ def record_bag(path, schedule, settings=RecordSettings(), progress=None):
     stuck = StuckSensorDetector()
     smoother = StampSmoother()
     latency_ns = math.ceil(_BITS_PER_BYTE * 80 * 1e9 / BAUD_RATE)
-    counts = dict.fromkeys(RECORDED_TOPICS, 0)
+    topics = recorded_topics(settings.input_topics)
+    counts = dict.fromkeys(topics, 0)
     withheld = 0
     written = 0
     interrupted = False
@@ -198,7 +227,7 @@ def record_bag(path, schedule, settings=RecordSettings(), progress=None):
     # The handler outlives the writer, so that a Ctrl-C cannot cut its close either.
     with _sigint_requests_stop() as stop_requests, \
             BagWriter(path, settings.storage, settings.namespace) as bag:
-        for topic, (msgtype, qos) in RECORDED_TOPICS.items():
+        for topic, (msgtype, qos) in topics.items():
             bag.add_topic(topic, msgtype, qos)
         for row, sent in enumerate(board_frames(recording, settings.rate_hz)):
             if stop_requests:
@@ -210,8 +239,12 @@ def record_bag(path, schedule, settings=RecordSettings(), progress=None):
             receive_ns = settings.start_time_ns + round(row * 1e9 / settings.rate_hz) \
                 + latency_ns
             stamp_ns = smoother.stamp(receive_ns, frame.mcu_time_us)
-            messages = sensor_messages(readings, stamp_ns) + ground_truth_messages(
-                recording.state[row], recording.flow_on[row])
+            # The driver publishes the whole frame first.
+            messages = [frame_message(readings, stamp_ns)] \
+                if 'frame' in settings.input_topics else []
+            if 'sensors' in settings.input_topics:
+                messages += sensor_messages(readings, stamp_ns)
+            messages += ground_truth_messages(recording.state[row], recording.flow_on[row])
             for topic, message in messages:
                 bag.write(topic, stamp_ns, message)
                 counts[topic] += 1

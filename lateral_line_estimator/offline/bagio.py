@@ -3,7 +3,8 @@ Read and write rosbag2 bags of the lateral line's topics with ``rosbags`` (no RO
 
 Topics, relative to the robot's namespace (docs/bags.md): ``pressure/p0`` ..
 ``pressure/pr4`` (sensor_msgs/FluidPressure, Pa) and ``imu/data_raw`` (sensor_msgs/Imu),
-recorded with the sensor-data QoS (best effort, keep last 5) as the driver offers them;
+and the driver's whole-frame ``lateral_line/frame`` (sensor_msgs/PointCloud2, one
+``frame_record`` per frame), recorded with the sensor-data QoS (best effort, keep last 5);
 ``ground_truth/relative_states`` (std_msgs/Float64MultiArray, the layout of the
 estimator's ``relative_states``: seven true states in ``layout.STATES`` order, SI, then
 seven standard deviations, 0 for truth) and ``ground_truth/flow_on`` (std_msgs/Bool,
@@ -12,11 +13,13 @@ header: ground truth belongs to the sensor frame whose stamp equals its log time
 
 Bags are MCAP (zstd-compressed chunks) by default, SQLite3 on request. Reading accepts
 any rosbag2 bag, e.g. one ``ros2 bag record`` made on the robot: the namespace of the
-sensor topics is found from the topic names unless given, and ground truth is optional.
+sensor topics is found from the topic names unless given, ground truth is optional, and
+the frames come from the per-sensor topics or the whole-frame one (:attr:`BagReader.inputs`).
 """
 
 from dataclasses import dataclass
 
+from lateral_line_estimator.frame_record import decode_frame, FRAME_TOPIC, FrameError
 from lateral_line_estimator.layout import RELATIVE_STATES_LABELS, SENSOR_TOPICS, SENSORS, STATES
 import numpy as np
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
@@ -38,6 +41,7 @@ FLOW_ON_TOPIC = 'ground_truth/flow_on'
 
 FLUID_PRESSURE = 'sensor_msgs/msg/FluidPressure'
 IMU = 'sensor_msgs/msg/Imu'
+POINT_CLOUD2 = 'sensor_msgs/msg/PointCloud2'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 BOOL = 'std_msgs/msg/Bool'
 
@@ -45,20 +49,33 @@ BOOL = 'std_msgs/msg/Bool'
 QUANTITY_LABEL, STATES_LABEL = RELATIVE_STATES_LABELS
 
 _INFINITE = QosTime(0, 0)
-#: rclpy's ``qos_profile_sensor_data``: what the driver offers on the sensor topics.
+#: rclpy's ``qos_profile_sensor_data``: what the bags record the sensor topics with (the
+#: driver offers the system default, reliable; docs/bags.md says why the bags differ).
 SENSOR_DATA_QOS = Qos(QosHistory.KEEP_LAST, 5, QosReliability.BEST_EFFORT,
                       QosDurability.VOLATILE, _INFINITE, _INFINITE, QosLiveliness.SYSTEM_DEFAULT,
                       _INFINITE, False)
 #: Reliable, keep last 10: the ground-truth topics.
 RELIABLE_QOS = SENSOR_DATA_QOS._replace(depth=10, reliability=QosReliability.RELIABLE)
 
-#: Message types (and the QoS they are recorded with) of the topics ``record`` writes.
+#: Message types (and the QoS they are recorded with) of the topics ``record`` can write.
 RECORDED_TOPICS = {
     **{topic: (FLUID_PRESSURE, SENSOR_DATA_QOS) for topic in PRESSURE_TOPICS.values()},
     IMU_TOPIC: (IMU, SENSOR_DATA_QOS),
+    FRAME_TOPIC: (POINT_CLOUD2, SENSOR_DATA_QOS),
     GROUND_TRUTH_TOPIC: (FLOAT64_MULTI_ARRAY, RELIABLE_QOS),
     FLOW_ON_TOPIC: (BOOL, RELIABLE_QOS),
 }
+#: The frames' two inputs, as the estimator's ``input_topics`` names them.
+INPUTS = ('frame', 'sensors')
+#: The topics of each input.
+INPUT_TOPICS = {'frame': (FRAME_TOPIC,), 'sensors': (*PRESSURE_TOPICS.values(), IMU_TOPIC)}
+
+
+def recorded_topics(inputs):
+    """Return the part of :data:`RECORDED_TOPICS` a bag of ``inputs`` holds (truth included)."""
+    left_out = {topic for name in INPUTS if name not in inputs for topic in INPUT_TOPICS[name]}
+    return {topic: spec for topic, spec in RECORDED_TOPICS.items() if topic not in left_out}
+
 
 #: The ROS 2 Jazzy message definitions, which serialise and decode CDR without ROS.
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -77,7 +94,7 @@ def absolute_topic(namespace, topic):
 
 def sensor_namespaces(topic_names):
     """Return the set of namespaces under which ``topic_names`` hold lateral line sensor topics."""
-    leaves = [*PRESSURE_TOPICS.values(), IMU_TOPIC]
+    leaves = [*PRESSURE_TOPICS.values(), IMU_TOPIC, FRAME_TOPIC]
     return {normalise_namespace(name[:-len(leaf)]) for name in topic_names for leaf in leaves
             if name == f'/{leaf}' or name.endswith(f'/{leaf}')}
 
@@ -92,7 +109,7 @@ def detect_namespace(topic_names):
     found = sensor_namespaces(topic_names)
     if not found:
         raise ValueError(f'no lateral line topics ({", ".join(PRESSURE_TOPICS.values())}, '
-                         f'{IMU_TOPIC}) in {sorted(topic_names)}')
+                         f'{IMU_TOPIC}, {FRAME_TOPIC}) in {sorted(topic_names)}')
     if len(found) > 1:
         raise ValueError(f'sensor topics under several namespaces {sorted(found)}: '
                          'choose one with the namespace option')
@@ -265,18 +282,40 @@ class BagReader:
             count += 1
             yield connection.topic, connection.msgtype, log_time_ns, data
 
-    def lateral_line_messages(self):
+    @property
+    def inputs(self):
         """
-        Yield the decoded lateral line messages in log order, as tuples.
+        Return the frame inputs the bag holds, of :data:`INPUTS`, in that order.
 
-        ``('pressure', log_ns, sensor, stamp_ns, pressure_pa)``,
-        ``('imu', log_ns, stamp_ns, accel_mps2 (3,), gyro_radps (3,))``,
-        ``('truth', log_ns, values (7,), stds (7,))`` and ``('flow_on', log_ns, bool)``;
-        topics of other types or names are skipped.
+        'frame': the whole-frame topic as PointCloud2; 'sensors': a pressure topic as
+        FluidPressure.
         """
+        topics = self.topics
+        held = {
+            'frame': getattr(topics.get(absolute_topic(self.namespace, FRAME_TOPIC)),
+                             'msgtype', None) == POINT_CLOUD2,
+            'sensors': any(getattr(topics.get(absolute_topic(self.namespace, topic)),
+                                   'msgtype', None) == FLUID_PRESSURE
+                           for topic in PRESSURE_TOPICS.values())}
+        return tuple(name for name in INPUTS if held[name])
+
+    def lateral_line_messages(self, input_topics='sensors'):
+        """
+        Yield the decoded lateral line messages of one input in log order, as tuples.
+
+        With ``input_topics`` 'sensors' ``('pressure', log_ns, sensor, stamp_ns,
+        pressure_pa)`` and ``('imu', log_ns, stamp_ns, accel_mps2 (3,), gyro_radps
+        (3,))``; with 'frame' ``('frame', log_ns, frame_record.DecodedFrame)``, or
+        ``('bad_frame', log_ns, reason)`` for a message that is no frame record (the
+        estimator node counts and skips those too). Always ``('truth', log_ns, values
+        (7,), stds (7,))`` and ``('flow_on', log_ns, bool)``; topics of other types or
+        names are skipped.
+        """
+        if input_topics not in INPUTS:
+            raise ValueError(f'input_topics must be one of {list(INPUTS)}, got {input_topics!r}')
         sensors = {topic: sensor for sensor, topic in PRESSURE_TOPICS.items()}
         wanted = {absolute_topic(self.namespace, topic): topic
-                  for topic in (*sensors, IMU_TOPIC, GROUND_TRUTH_TOPIC, FLOW_ON_TOPIC)}
+                  for topic in (*INPUT_TOPICS[input_topics], GROUND_TRUTH_TOPIC, FLOW_ON_TOPIC)}
         for name, msgtype, log_ns, data in self.raw_messages(set(wanted) & set(self.topics)):
             try:
                 decoded = self._decoded(wanted[name], sensors, msgtype, log_ns, data)
@@ -293,6 +332,11 @@ class BagReader:
             message = TYPESTORE.deserialize_cdr(data, msgtype)
             return ('pressure', log_ns, sensors[topic], _stamp_ns(message.header),
                     float(message.fluid_pressure))
+        if topic == FRAME_TOPIC and msgtype == POINT_CLOUD2:
+            try:
+                return 'frame', log_ns, decode_frame(TYPESTORE.deserialize_cdr(data, msgtype))
+            except FrameError as error:
+                return 'bad_frame', log_ns, str(error)
         if topic == IMU_TOPIC and msgtype == IMU:
             message = TYPESTORE.deserialize_cdr(data, msgtype)
             accel, gyro = message.linear_acceleration, message.angular_velocity

@@ -9,6 +9,7 @@ import signal
 from lateral_line_estimator import cli
 from lateral_line_estimator.driver.protocol import BinaryFrameParser, encode_binary
 from lateral_line_estimator.driver.readings import readings_from_frame
+from lateral_line_estimator.frame_record import FRAME_TOPIC
 from lateral_line_estimator.layout import NOMINAL, SENSORS, STATE_SPECS, STATES
 from lateral_line_estimator.nodes.driver_messages import DriverMessages
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
@@ -16,13 +17,15 @@ from lateral_line_estimator.nodes.serial_driver import PARAMETERS
 from lateral_line_estimator.offline.bag_recording import (board_frames, DEFAULT_START_TIME_NS,
                                                           FRAME_ID_PREFIX, IMU_FRAME_ID,
                                                           record_bag, truncated)
-from lateral_line_estimator.offline.bagio import BagReader, RECORDED_TOPICS, SENSOR_DATA_QOS
+from lateral_line_estimator.offline.bagio import (BagReader, RECORDED_TOPICS, recorded_topics,
+                                                  SENSOR_DATA_QOS)
 from lateral_line_estimator.sim import FlumeSimulator
 from lateral_line_estimator.sim.schedule import Schedule
 import numpy as np
 import pytest
 import rclpy.serialization
 import rclpy.time
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 
 PERIOD_NS = 20_000_000
@@ -52,10 +55,11 @@ def decoded(path, kind):
 
 @pytest.fixture(scope='module')
 def steady(tmp_path_factory):
-    """Record a 6 s session: 2 s of still water, then yaw 0.35 rad and f 0.6 Hz."""
+    """Record a 6 s session, both inputs: 2 s of still water, then yaw 0.35 rad, f 0.6 Hz."""
     path = tmp_path_factory.mktemp('record') / 'steady'
     code = cli.main(['record', '--out', str(path), '--state', 'alpha=0.35', '--state', 'f=0.6',
-                     '--lead-in-s', '2', '--duration', '6', '--seed', '4', '--json'])
+                     '--lead-in-s', '2', '--duration', '6', '--seed', '4', '--json',
+                     '--input-topics', 'sensors', 'frame'])
     assert code == 0
     return path
 
@@ -110,7 +114,9 @@ def test_messages_equal_the_serial_drivers(steady):
         published = [(f'pressure/{sensor.lower()}', driver.pressure(readings, stamp, index))
                      for index, sensor in enumerate(SENSORS)]
         published.append(('imu/data_raw', driver.imu(readings, stamp)))
-        assert len(published) == 10
+        published.append((FRAME_TOPIC, rclpy.serialization.deserialize_message(
+            driver.frame(readings, stamps[row]), PointCloud2)))
+        assert len(published) == 11
         for topic, message in published:
             # CDR padding bytes are unspecified (rclpy leaves old buffer bytes in them):
             # compare the messages, and the encoded sizes.
@@ -134,7 +140,7 @@ def test_schedule_file_is_cut_to_the_duration_in_sqlite3_under_a_namespace(tmp_p
     assert summary['frames'] == 200 and summary['lead_in_s'] == 1.0
     assert (tmp_path / 'bag' / 'bag.db3').exists()
     topics, _ = read_all(tmp_path / 'bag')
-    assert set(topics) == {f'/fish3/{topic}' for topic in RECORDED_TOPICS}
+    assert set(topics) == {f'/fish3/{topic}' for topic in recorded_topics(('sensors',))}
     assert topics['/fish3/pressure/pl2'].qos == (SENSOR_DATA_QOS,)
     truth = np.array([m[2] for m in decoded(tmp_path / 'bag', 'truth')])
     alpha, d, f, amplitude = (truth[:, STATES.index(name)] for name in ('alpha', 'd', 'f', 'A'))

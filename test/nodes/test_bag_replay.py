@@ -40,7 +40,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_msgs.msg import Bool, Float64MultiArray
-from support.bag_data import SWEEP_FRAMES
+from support.bag_data import SWEEP, SWEEP_FRAMES, SWEEP_SEED
 from support.ros_graph import RosGraph, wait_for
 import yaml
 
@@ -235,6 +235,25 @@ def test_replay_into_the_estimator_node_equals_evaluate(graph, bag_bundle, sweep
     replay.start()
     assert replay.finished.wait(60)
     check_equals_evaluate(estimator, listener, bag_bundle, sweep_bag, settings)
+
+
+def test_a_bag_of_whole_frames_replayed_into_the_estimator_node_equals_evaluate(
+        graph, bag_bundle, sweep_bag, tmp_path):
+    """A bag of the driver's lateral_line/frame, as the robot records it, replays too."""
+    frames_bag = tmp_path / 'frames'
+    record_bag(frames_bag, SWEEP, RecordSettings(seed=SWEEP_SEED, input_topics=('frame',)))
+    estimator, settings = estimator_as_launched(graph, bag_bundle, 'frame')
+    listener = Listener(graph, [(Float64MultiArray, 'relative_states', RELIABLE),
+                                (PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
+    replay = replay_node(graph, frames_bag, rate=1.0, start_delay_s=1.0, topics=[FRAME_TOPIC])
+    assert wait_for(lambda: listener.matched() and all(
+        publisher.get_subscription_count() > 0
+        for publisher in replay.publishers_by_topic.values()))
+    replay.start()
+    assert replay.finished.wait(60)
+    # evaluate on the per-sensor recording of the same session: the same frames.
+    check_equals_evaluate(estimator, listener, bag_bundle, sweep_bag, settings)
+    assert estimator.bad_frame_messages == 0
 
 
 def bag_frames(path):

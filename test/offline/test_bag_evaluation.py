@@ -13,11 +13,13 @@ from lateral_line_estimator import cli
 from lateral_line_estimator.estimation.bundle import load_bundle
 from lateral_line_estimator.estimation.estimator import EstimateFlag, OnlineEstimator, SensorFrame
 from lateral_line_estimator.estimation.settings import EstimatorSettings, read_params_file
+from lateral_line_estimator.frame_record import FRAME_TOPIC
 from lateral_line_estimator.layout import NOMINAL
 from lateral_line_estimator.offline.bag_evaluation import (bag_metrics, estimate_bag,
                                                            tare_frames_with_flow)
-from lateral_line_estimator.offline.bag_recording import record_bag
-from lateral_line_estimator.offline.bagio import BagReader, BagWriter, RECORDED_TOPICS, TYPESTORE
+from lateral_line_estimator.offline.bag_recording import record_bag, RecordSettings
+from lateral_line_estimator.offline.bagio import (BagReader, BagWriter, RECORDED_TOPICS,
+                                                  recorded_topics, TYPESTORE)
 from lateral_line_estimator.sim import FlumeSimulator
 from lateral_line_estimator.sim.schedule import Schedule
 import numpy as np
@@ -194,3 +196,48 @@ def test_a_tare_taken_with_the_flow_on_is_reported(tmp_path, capsys, bundle):
     assert tare_frames_with_flow(estimate_bag(bundle, short)) == PROTOCOL.tare_samples - 30
     assert cli.main(['evaluate', '--models', str(bundle.path), '--bag', str(short)]) == 0
     assert '20 frames of the tare had the flow on' in capsys.readouterr().err
+
+
+def test_a_bag_of_whole_frames_gives_the_per_sensor_bags_estimates(tmp_path, capsys,
+                                                                   bundle, estimates):
+    # The same session recorded as the driver's lateral_line/frame only, and as both.
+    frames_only, both = tmp_path / 'frames', tmp_path / 'both'
+    record_bag(frames_only, SWEEP, RecordSettings(seed=SWEEP_SEED, input_topics=('frame',)))
+    record_bag(both, SWEEP, RecordSettings(seed=SWEEP_SEED, input_topics=('sensors', 'frame')))
+    with BagReader(frames_only) as bag:
+        assert bag.inputs == ('frame',)
+    with BagReader(both) as bag:
+        assert bag.inputs == ('frame', 'sensors')
+    runs = {'frame only': estimate_bag(bundle, frames_only),
+            'both, frame input': estimate_bag(bundle, both),
+            'both, sensors input': estimate_bag(
+                bundle, both, settings=EstimatorSettings(input_topics='sensors'))}
+    assert [run.input_topics for run in runs.values()] == ['frame', 'frame', 'sensors']
+    for run in runs.values():
+        assert same(run.stamp_ns, estimates.stamp_ns) and same(run.truth, estimates.truth)
+        for state in SPECS:
+            assert same(run.values[state], estimates.values[state])
+            assert same(run.stds[state], estimates.stds[state])
+            assert same(run.flags[state], estimates.flags[state])
+    assert cli.main(['evaluate', '--models', str(bundle.path), '--bag', str(frames_only)]) == 0
+    assert f'{SWEEP_FRAMES} frames from lateral_line/frame' in capsys.readouterr().out
+
+
+def test_a_message_on_the_frame_topic_that_is_no_frame_record_is_counted_and_skipped(
+        tmp_path, bundle):
+    frames_only, damaged = tmp_path / 'frames', tmp_path / 'damaged'
+    record_bag(frames_only, SWEEP, RecordSettings(seed=SWEEP_SEED, input_topics=('frame',)))
+    bad_index = 300
+
+    with BagReader(frames_only) as bag, BagWriter(damaged) as out:
+        for topic, (msgtype, qos) in recorded_topics(('frame',)).items():
+            out.add_topic(topic, msgtype, qos)
+        for name, msgtype, log_ns, data in bag.raw_messages():
+            message = TYPESTORE.deserialize_cdr(data, msgtype)
+            if bag.relative(name) == FRAME_TOPIC \
+                    and round((log_ns - bag.start_time_ns) * RATE_HZ * 1e-9) == bad_index:
+                message.fields = message.fields[:3]  # another publisher's cloud
+            out.write(bag.relative(name), log_ns, message)
+    result = estimate_bag(bundle, damaged)
+    assert result.bad_frame_messages == 1
+    assert len(result.stamp_ns) == SWEEP_FRAMES - 1

@@ -4,7 +4,7 @@ from lateral_line_estimator.layout import SENSORS
 from lateral_line_estimator.offline.bagio import (absolute_topic, BagReader, BagWriter,
                                                   detect_namespace, FLOW_ON_TOPIC,
                                                   GROUND_TRUTH_TOPIC, IMU_TOPIC, playback_qos,
-                                                  PRESSURE_TOPICS, RECORDED_TOPICS,
+                                                  PRESSURE_TOPICS, recorded_topics,
                                                   relative_states_message, RELIABLE_QOS,
                                                   SENSOR_DATA_QOS, TYPESTORE)
 import numpy as np
@@ -12,6 +12,8 @@ import pytest
 from rosbags.interfaces import QosDurability, QosReliability
 
 TYPES = TYPESTORE.types
+#: The topics of a bag of the per-sensor input, as write_frames writes it.
+SENSOR_BAG_TOPICS = recorded_topics(('sensors',))
 START_NS = 1_700_000_000_000_000_000
 PERIOD_NS = 20_000_000
 
@@ -41,7 +43,7 @@ def write_frames(path, frames, storage='mcap', namespace='', truth=True, extra_t
     """Write ``frames`` frames of all sensors (+ truth) at 50 Hz; return what was written."""
     written = []
     with BagWriter(path, storage, namespace) as bag:
-        for topic, (msgtype, qos) in RECORDED_TOPICS.items():
+        for topic, (msgtype, qos) in SENSOR_BAG_TOPICS.items():
             if truth or not topic.startswith('ground_truth/'):
                 bag.add_topic(topic, msgtype, qos)
         for topic in extra_topics:
@@ -69,8 +71,8 @@ def test_round_trip_keeps_values_stamps_types_and_qos(tmp_path, storage):
     with BagReader(tmp_path / 'bag') as bag:
         assert bag.namespace == '/fish2'
         topics = bag.topics
-        assert set(topics) == {absolute_topic('/fish2', topic) for topic in RECORDED_TOPICS}
-        for topic, (msgtype, qos) in RECORDED_TOPICS.items():
+        assert set(topics) == {absolute_topic('/fish2', topic) for topic in SENSOR_BAG_TOPICS}
+        for topic, (msgtype, qos) in SENSOR_BAG_TOPICS.items():
             recorded = topics[f'/fish2/{topic}']
             assert recorded.msgtype == msgtype and recorded.count == 5
             assert recorded.qos == (qos,)
