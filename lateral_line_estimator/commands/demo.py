@@ -48,7 +48,9 @@ def register(subparsers):
     parser.add_argument('--models', type=Path,
                         help="model bundle directory; None: the estimator's default, the "
                              'shipped models/')
-    parser.add_argument('--rate-hz', type=float, default=50.0, help='board frame rate, Hz')
+    parser.add_argument('--rate-hz', type=float, default=50.0,
+                        help="board frame rate, Hz; other than the bundle's (50 Hz), the "
+                             'estimator flags every state WRONG_RATE')
     parser.add_argument('--schedule', type=Path, default=default_schedule_file(),
                         help='flume session YAML (lateral_line_estimator/sim/schedule.py)')
     parser.add_argument('--params-file', type=Path, default=default_params_file(),

@@ -26,6 +26,7 @@ from lateral_line_estimator.estimation.forest import ForestGroups
 from lateral_line_estimator.estimation.frame_sync import SensorFrame
 from lateral_line_estimator.estimation.mixture import ExpertHold, GATE_PREFIX
 from lateral_line_estimator.estimation.pretreatment import accel_usable, StreamPretreatment
+from lateral_line_estimator.estimation.sample_rate import SampleRateCheck
 from lateral_line_estimator.estimation.settings import AGGREGATIONS, DEFAULTS
 from lateral_line_estimator.layout import SENSORS, STATES
 import numpy as np
@@ -63,6 +64,9 @@ class EstimateFlag(enum.Flag):
     #: filled in (frames lost between stamps, or IMU samples withheld): the window no
     #: longer holds enough measured data to trust.
     LOST_FRAMES = enum.auto()
+    #: The frames' stamps say another sample rate than the bundle's (the board sends
+    #: at another rate): every window would span the wrong time (``sample_rate``).
+    WRONG_RATE = enum.auto()
 
 
 #: Flag values that restart a state's aggregation, and every flag but OUT_OF_RANGE
@@ -72,6 +76,7 @@ _RESTARTS_AGGREGATION = (EstimateFlag.SENSOR_MISSING | EstimateFlag.LOST_FRAMES)
 _WITHOUT_VALUE = (~EstimateFlag.OUT_OF_RANGE).value
 _GATE_WAITS = (EstimateFlag.WARMING_UP | EstimateFlag.LOST_FRAMES).value
 _SENSOR_MISSING = EstimateFlag.SENSOR_MISSING.value
+_WRONG_RATE = EstimateFlag.WRONG_RATE.value
 _FLAGS = {}
 
 
@@ -356,6 +361,8 @@ class OnlineEstimator:
         self.gaps = 0
         self._last_stamp_ns = None
         self._period_ns = 1e9 / settings.rate_hz
+        #: The stream's sample rate from its stamps, against the bundle's.
+        self.sample_rate = SampleRateCheck(settings.rate_hz)
         # Per state: the samples its estimate rests on, and how many may be filled in.
         smoothing_samples = settings.smoothing.window_samples(settings.rate_hz)
         self._window_samples = np.array([
@@ -410,6 +417,7 @@ class OnlineEstimator:
         self._restart_windows()
 
     def _restart_windows(self):
+        self.sample_rate.reset()
         self._features.reset()
         self._filled.clear()
         self._last_raw = None
@@ -438,7 +446,11 @@ class OnlineEstimator:
                 self.gaps += 1
                 self._restart_windows()
             elif self._last_raw is not None:
-                self._fill(self._last_raw, frame, round(gap_ns / self._period_ns) - 1)
+                missing = round(gap_ns / self._period_ns) - 1
+                self._fill(self._last_raw, frame, missing)
+                self.sample_rate.push(frame.stamp_ns, 1 + max(missing, 0))
+        if self._last_raw is None:  # the stream's first frame, or the first after a gap
+            self.sample_rate.push(frame.stamp_ns)
         self._last_stamp_ns = frame.stamp_ns
         # The tare's last frame completes it and still returns nothing.
         taring = self.taring
@@ -543,11 +555,14 @@ class OnlineEstimator:
             self._answered = needed
         stds = np.sqrt(np.square(self._std_scale * tree_stds) + np.square(self._std_floor))
         means, stds, flags = means.tolist(), stds.tolist(), flags.tolist()
+        # At a wrong rate the features and forests still run (the node's cost per frame
+        # stays what it would be at that rate), but nothing they give is published.
+        wrong_rate = _WRONG_RATE if self.sample_rate.wrong else 0
         estimates = {}
         for state in self.states:
             expert, gate_flag = choices[state]
             row = self._rows_of[state][expert]
-            flag = gate_flag or flags[row]
+            flag = (gate_flag or flags[row]) | wrong_rate
             if flag & _RESTARTS_AGGREGATION:
                 self._aggregators[state].clear()
             if flag & _WITHOUT_VALUE:

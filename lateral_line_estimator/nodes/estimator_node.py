@@ -26,6 +26,7 @@ more than the estimator's update; benchmarks/README.md has the profile.
 """
 
 from collections import deque
+import math
 import statistics
 import sys
 import time
@@ -270,6 +271,7 @@ class EstimatorNode(Node):
         self._update_errors_reported = self.update_errors
         new_restarts = counts.stream_restarts - self._restarts_reported
         self._restarts_reported = counts.stream_restarts
+        rate = self.estimator.sample_rate
         if new_restarts:
             self.get_logger().warning(
                 f'frame stamps jumped back by more than max_gap_s {new_restarts} time(s): '
@@ -280,6 +282,11 @@ class EstimatorNode(Node):
         elif new_errors:
             level, summary = 'ERROR', (f'the update failed on {new_errors} frame(s) since the '
                                        'last report (see the log)')
+        elif rate.wrong:
+            level, summary = 'ERROR', (
+                f'frames arrive at {rate.measured_hz:.1f} Hz, the bundle was trained at '
+                f'{rate.rate_hz:g} Hz: every state WRONG_RATE (set the board to that rate, '
+                'or train a bundle at this one)')
         elif new_restarts:
             level, summary = 'WARN', (f'the stream restarted {new_restarts} time(s) since the '
                                       'last report: its stamps jumped back')
@@ -300,6 +307,7 @@ class EstimatorNode(Node):
             'update_errors': self.update_errors,
             'stream_gaps': self.estimator.gaps,
             'stream_restarts': counts.stream_restarts,
+            'sample_rate_hz': rate.measured_hz if math.isfinite(rate.measured_hz) else 'n/a',
             'samples_filled': self.estimator.filled_samples,
             'imu_withheld': self.estimator.imu_withheld,
             'sensors_withheld': ' '.join(self.sync.withheld_sensors) or 'none',

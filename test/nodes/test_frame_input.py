@@ -14,12 +14,14 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
 from lateral_line_estimator.driver.protocol import encode, encode_binary
+from lateral_line_estimator.estimation.estimator import EstimateFlag
 from lateral_line_estimator.frame_record import decode_frame, FRAME_TOPIC
 from lateral_line_estimator.layout import NOMINAL, SENSOR_TOPICS
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_estimates
 from lateral_line_estimator.nodes.frame_message import FrameMessage
 from lateral_line_estimator.sim.board import board_frames
 import numpy as np
+import pytest
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2, PointField
 from support.driver_io import frames_with_faults, open_pty
@@ -215,3 +217,24 @@ def test_an_update_that_raises_costs_its_frame_and_is_counted_and_reported(graph
                if status.name.endswith('estimator')]
     assert any(status.level == DiagnosticStatus.ERROR and 'update failed on 1 frame'
                in status.message for status in reports)
+
+
+def test_frames_at_another_rate_than_the_bundles_are_flagged_and_reported(graph, small_bundle):
+    node, collector, board, publisher = estimator_with_a_frame_publisher(graph, small_bundle)
+    frame = FrameMessage('lateral_line/array')
+    start_ns = board.get_clock().now().nanoseconds
+    # Stamps 10 ms apart: a board at 100 Hz, the bundle trained at 50 Hz.
+    for i in range(60):
+        publisher.publish(frame.serialized(start_ns + i * 10_000_000,
+                                           [101325.0 + k for k in range(9)], [True] * 9,
+                                           (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), True))
+        time.sleep(0.02)  # the wall clock's pace does not matter, the stamps' does
+    assert wait_for(lambda: len(collector.estimates) == 60)
+    last = decode_relative_estimates(collector.estimates[-1])
+    assert all(last[state][2] & EstimateFlag.WRONG_RATE.value for state in node.estimator.states)
+    assert wait_for(lambda: float(collector.estimator_values().get('sample_rate_hz', 'nan'))
+                    == pytest.approx(100.0))
+    reports = [status for array in collector.diagnostics for status in array.status
+               if status.name.endswith('estimator')]
+    assert any(status.level == DiagnosticStatus.ERROR and 'WRONG_RATE' in status.message
+               for status in reports)
