@@ -20,6 +20,7 @@ import time
 import uuid
 
 from lateral_line_estimator.estimation.bundle import load_bundle
+from lateral_line_estimator.estimation.sample_rate import RATE_TOLERANCE
 from lateral_line_estimator.layout import STATE_SPECS, STATES
 from lateral_line_estimator.offline.stack import (default_params_file, FollowerStack,
                                                   ros_environment)
@@ -203,8 +204,9 @@ def run(args):
     states = [state for state in STATES if state in bundle.models]
     if args.rate_hz != bundle.pretreatment.rate_hz:
         print(f'warning: the bundle was trained at {bundle.pretreatment.rate_hz:g} Hz; at '
-              f'{args.rate_hz:g} Hz its smoothing and windows mean other things and the '
-              'estimates will be off', flush=True)
+              f'{args.rate_hz:g} Hz its smoothing and windows mean other things, and the '
+              'estimator flags every state WRONG_RATE when the rates differ by more than '
+              f'{100 * RATE_TOLERANCE:g} %', flush=True)
     scoreboard = Scoreboard(Truth(schedule), states, args.settle_s)
     namespace = f'/demo_{uuid.uuid4().hex[:8]}'
     # The monitor below joins the same local domain as the children.
