@@ -32,8 +32,9 @@ dropped and a p99 latency of at most 5 ms, judged only when the host's own timer
 p99 is at most 1 ms; RSS growth under 5 MB per hour. Before the runs it measures that
 jitter: how late a bare Python loop wakes from sleeps to 100 Hz deadlines, the floor
 under any latency figure of processes on this machine. The bundle is trained at 50 Hz:
-at other rates the estimator flags every state ``WRONG_RATE`` but does the same work per
-frame (features and forests still run), which is what is measured here.
+at other rates the estimator flags every state ``WRONG_RATE`` but does nearly the same
+work per frame (features and forests still run; the update took 0.77 ms against 0.81 ms
+back to back here), which is what is measured here.
 
 For the CPU goals' rates it also measures what this host adds to any per-frame work:
 the estimator's own update (the package's ``OnlineEstimator``, in this process, no ROS)
