@@ -20,7 +20,8 @@ from lateral_line_estimator.estimation.settings import read_params_file
 from lateral_line_estimator.frame_record import FRAME_TOPIC
 from lateral_line_estimator.layout import STATE_SPECS, STATES
 from lateral_line_estimator.offline.bag_evaluation import (evaluate_bag, json_safe,
-                                                           tare_frames_with_flow)
+                                                           tare_frames_with_flow,
+                                                           wrong_rate_frames)
 from lateral_line_estimator.offline.metrics import evaluate_model, FeatureCache
 from lateral_line_estimator.offline.samples import bundle_datasets
 from lateral_line_estimator.paths import default_params_file
@@ -143,6 +144,12 @@ def evaluate_bag_command(bundle, args):
         print(f'warning: {disturbed} frames of the tare had the flow on (the still-water '
               'lead-in is shorter than the tare): every estimate is biased; record a longer '
               'lead-in', file=sys.stderr)
+    wrong_rate = wrong_rate_frames(estimates)
+    if wrong_rate:
+        span_s = (estimates.stamp_ns[-1] - estimates.stamp_ns[0]) * 1e-9
+        print(f'warning: {wrong_rate} frames flagged WRONG_RATE: the bag holds '
+              f'{(len(estimates.stamp_ns) - 1) / span_s:.1f} frames/s, the bundle was trained '
+              f'at {bundle.pretreatment.rate_hz:g} Hz', file=sys.stderr)
     if args.json:
         json.dump(json_safe(results), sys.stdout)
         sys.stdout.write('\n')

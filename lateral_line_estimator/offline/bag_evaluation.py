@@ -203,6 +203,14 @@ def tare_frames_with_flow(estimates):
     return int((taring & estimates.flow_on).sum())
 
 
+def wrong_rate_frames(estimates):
+    """Return how many frames the estimator flagged ``WRONG_RATE`` (the bag's rate is off)."""
+    wrong = np.zeros(len(estimates.stamp_ns), dtype=bool)
+    for flags in estimates.flags.values():
+        wrong |= (flags & EstimateFlag.WRONG_RATE.value) != 0
+    return int(wrong.sum())
+
+
 def write_estimates_csv(path, estimates):
     """
     Write one row per frame: time and stamp, each state's value, std and flags (SI).

@@ -16,7 +16,8 @@ from lateral_line_estimator.estimation.settings import EstimatorSettings, read_p
 from lateral_line_estimator.frame_record import FRAME_TOPIC
 from lateral_line_estimator.layout import NOMINAL
 from lateral_line_estimator.offline.bag_evaluation import (bag_metrics, estimate_bag,
-                                                           tare_frames_with_flow)
+                                                           tare_frames_with_flow,
+                                                           wrong_rate_frames)
 from lateral_line_estimator.offline.bag_recording import record_bag, RecordSettings
 from lateral_line_estimator.offline.bagio import (BagReader, BagWriter, RECORDED_TOPICS,
                                                   recorded_topics, TYPESTORE)
@@ -241,3 +242,14 @@ def test_a_message_on_the_frame_topic_that_is_no_frame_record_is_counted_and_ski
     result = estimate_bag(bundle, damaged)
     assert result.bad_frame_messages == 1
     assert len(result.stamp_ns) == SWEEP_FRAMES - 1
+
+
+def test_a_bag_at_another_rate_than_the_bundles_is_flagged_and_said(tmp_path, capsys, bundle):
+    fast = tmp_path / 'fast'
+    record_bag(fast, Schedule.steady(NOMINAL.replace(alpha=0.2), 2.0, lead_in_s=2.0),
+               RecordSettings(rate_hz=2 * RATE_HZ))
+    result = estimate_bag(bundle, fast)
+    assert wrong_rate_frames(result) == len(result.stamp_ns) - PROTOCOL.tare_samples
+    assert cli.main(['evaluate', '--models', str(bundle.path), '--bag', str(fast)]) == 0
+    assert (f'frames flagged WRONG_RATE: the bag holds {2 * RATE_HZ:.1f} frames/s'
+            in capsys.readouterr().err)
