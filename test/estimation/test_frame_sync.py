@@ -1,5 +1,6 @@
 """Frame assembly by exact stamp: complete, held, withheld, dropped, late messages, restarts."""
 
+from hypothesis import given, settings, strategies as st
 from lateral_line_estimator.estimation.frame_sync import FrameSynchronizer
 from lateral_line_estimator.layout import SENSORS
 import numpy as np
@@ -238,3 +239,43 @@ def test_a_late_or_repeated_whole_frame_is_counted_and_ignored():
     assert sync.add_frame(*whole_frame(3), 0.01) == []
     assert sync.add_frame(*whole_frame(1), 0.02) == []
     assert sync.counts.late_messages == 2 and sync.counts.complete == 1
+
+
+#: One message: (source: a sensor index or 'imu', stamp in frame periods, receive time
+#: step in ms). Stamps jump back and forth, within max_gap_s (late) and beyond (restart).
+MESSAGES = st.lists(st.tuples(st.sampled_from([*range(len(SENSORS)), 'imu', 'frame']),
+                              st.integers(0, 80), st.integers(0, 60)), max_size=120)
+
+
+@settings(max_examples=80, deadline=None, derandomize=True)
+@given(messages=MESSAGES)
+def test_any_message_order_gives_frames_in_stamp_order_within_each_stream(messages):
+    sync = FrameSynchronizer(timeout_s=0.1, hold_frames=2, max_gap_s=0.5)
+    emitted, now_s = [], 0.0
+    for source, step, receive_ms in messages:
+        now_s += receive_ms * 1e-3
+        restarts = sync.counts.stream_restarts
+        stamp = step * PERIOD_NS
+        if source == 'frame':
+            ready = sync.add_frame(*whole_frame(step - 1), now_s)
+        elif source == 'imu':
+            ready = sync.add_imu(stamp, ACCEL, GYRO, now_s)
+        else:
+            ready = sync.add_pressure(SENSORS[source], stamp, pressures_of(step)[source], now_s)
+        if sync.counts.stream_restarts != restarts:
+            emitted.append(None)  # a new stream begins
+        emitted += [frame.stamp_ns for frame in ready]
+    emitted += [frame.stamp_ns for frame in sync.poll(now_s + 1.0)]
+    streams, current = [], []
+    for stamp in emitted:
+        if stamp is None:
+            streams.append(current)
+            current = []
+        else:
+            current.append(stamp)
+    streams.append(current)
+    for stream in streams:
+        assert stream == sorted(set(stream))  # each stamp once, oldest first
+    counts = sync.counts
+    assert counts.complete + counts.partial == sum(len(stream) for stream in streams)
+    assert sync.pending_frames == 0
