@@ -81,6 +81,50 @@ class BagEstimates:
         return self.truth is not None
 
 
+class BagFrames:
+    """
+    The synchronised frames of an open bag, in stamp order, as the estimator node gets them.
+
+    The input is the one ``settings.input_topics`` names when the bag holds it, else the
+    other (``input_topics`` says which); the messages go through the node's
+    :class:`FrameSynchronizer` with their log time as the receive clock. Iterating
+    yields :class:`~lateral_line_estimator.estimation.frame_sync.SensorFrame` objects;
+    meanwhile ``truth`` {log ns: states (7,)} and ``flow_on`` {log ns: bool} collect the
+    ground truth, ``bad_frame_messages`` counts frame-topic messages that were no frame
+    record, and ``sync`` holds the synchroniser (its counts).
+    """
+
+    def __init__(self, bag, settings=DEFAULTS):
+        if not bag.inputs:
+            raise ValueError(f'{bag.path}: no sensor frame in the bag')
+        self._bag = bag
+        self.input_topics = settings.input_topics if settings.input_topics in bag.inputs \
+            else bag.inputs[0]
+        self.sync = FrameSynchronizer(**settings.sync_options())
+        self.truth, self.flow_on = {}, {}
+        self.bad_frame_messages = 0
+
+    def __iter__(self):
+        """Yield the bag's frames, oldest first; the last ones once the bag is read."""
+        sync = self.sync
+        for message in self._bag.lateral_line_messages(self.input_topics):
+            kind, log_ns = message[0], message[1]
+            now_s = log_ns * 1e-9
+            if kind == 'pressure':
+                yield from sync.add_pressure(message[2], message[3], message[4], now_s)
+            elif kind == 'imu':
+                yield from sync.add_imu(message[2], message[3], message[4], now_s)
+            elif kind == 'frame':
+                yield from sync.add_frame(*message[2], now_s)
+            elif kind == 'bad_frame':
+                self.bad_frame_messages += 1
+            elif kind == 'truth':
+                self.truth[log_ns] = message[2]
+            else:
+                self.flow_on[log_ns] = message[2]
+        yield from sync.poll(math.inf)
+
+
 def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
     """
     Run the estimator over a bag and return its :class:`BagEstimates`.
@@ -90,37 +134,14 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
     all of the bundle's), as the estimator node would run with them.
     """
     estimator = OnlineEstimator(bundle, **settings.estimator_options())
-    sync = FrameSynchronizer(**settings.sync_options())
-    results, truth, flow_on, experts = [], {}, {}, []
-    bad_frame_messages = 0
-
-    def consume(ready):
-        for frame in ready:
+    results, experts = [], []
+    with BagReader(bag_path, namespace) as bag:
+        frames = BagFrames(bag, settings)
+        for frame in frames:
             results.append(estimator.update(frame))
             experts.append([estimator.experts[state] or '' for state in estimator.states])
-
-    with BagReader(bag_path, namespace) as bag:
         resolved_namespace = bag.namespace
-        inputs = bag.inputs
-        if not inputs:
-            raise ValueError(f'{bag_path}: no sensor frame in the bag')
-        input_topics = settings.input_topics if settings.input_topics in inputs else inputs[0]
-        for message in bag.lateral_line_messages(input_topics):
-            kind, log_ns = message[0], message[1]
-            now_s = log_ns * 1e-9
-            if kind == 'pressure':
-                consume(sync.add_pressure(message[2], message[3], message[4], now_s))
-            elif kind == 'imu':
-                consume(sync.add_imu(message[2], message[3], message[4], now_s))
-            elif kind == 'frame':
-                consume(sync.add_frame(*message[2], now_s))
-            elif kind == 'bad_frame':
-                bad_frame_messages += 1
-            elif kind == 'truth':
-                truth[log_ns] = message[2]
-            else:
-                flow_on[log_ns] = message[2]
-    consume(sync.poll(math.inf))
+    truth, flow_on = frames.truth, frames.flow_on
     stamps = np.array([result.stamp_ns for result in results], dtype=np.int64)
     chosen = estimator.states
     truth_rows = flow_rows = None
@@ -136,12 +157,12 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
         stds={s: np.array([r.estimates[s].std for r in results]) for s in chosen},
         flags={s: np.array([r.estimates[s].flags.value for r in results], dtype=int)
                for s in chosen},
-        truth=truth_rows, flow_on=flow_rows, sync_counts=sync.counts,
+        truth=truth_rows, flow_on=flow_rows, sync_counts=frames.sync.counts,
         settle_frames={s: smoothing + bundle.models[s].warmup_samples(
             estimator.settings.rate_hz) + estimator.aggregation_samples for s in chosen},
         experts=None if not bundle.is_mixture else dict(zip(
             chosen, np.array(experts, dtype=str).reshape(len(results), len(chosen)).T)),
-        input_topics=input_topics, bad_frame_messages=bad_frame_messages)
+        input_topics=frames.input_topics, bad_frame_messages=frames.bad_frame_messages)
 
 
 def _since_flow_start(flow_on):
