@@ -9,7 +9,7 @@ from lateral_line_estimator import __version__
 #: Subcommand modules under ``lateral_line_estimator.commands``; each defines
 #: ``register(subparsers)`` which adds its parser and sets ``func(args) -> int``.
 COMMANDS = ('simulate', 'analyze', 'decode', 'train', 'calibrate', 'evaluate', 'record',
-            'mix', 'demo', 'bench', 'size_study', 'fidelity')
+            'dataset', 'mix', 'demo', 'bench', 'size_study', 'fidelity')
 
 
 def build_parser():

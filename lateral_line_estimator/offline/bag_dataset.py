@@ -1,0 +1,110 @@
+"""
+Flume sessions recorded as bags, turned into a joint-protocol dataset to train on.
+
+A lab that trains on its own flume records its sessions on the robot: the driver's
+topics (per sensor or the whole frame) and the rig's ground truth on
+``ground_truth/relative_states`` and ``ground_truth/flow_on`` (docs/bags.md), or
+simulates them with ``lateral-line record``. :func:`bag_rows` turns one bag into rows of
+``joint.csv`` (docs/datasets.md) by the robot's own path: the bag's frames as the
+estimator node gets them (:class:`~lateral_line_estimator.offline.bag_evaluation.BagFrames`),
+then the batch pretreatment ``pretreat_recording`` tared on the bag's first
+``tare_samples`` frames, its still-water lead-in, as the node tares at start.
+
+Rows are the frames with the flow on, at least ``warmup_s`` after the flow started, the
+true states changed, or frames were lost: the wake, the smoothing and the attitude
+filter need that long to settle. Each stretch between such events is one recording, the
+unit the grouped cross-validation holds out.
+"""
+
+from dataclasses import dataclass, replace
+
+from lateral_line_estimator.estimation.pretreatment import (pretreat_recording,
+                                                            PretreatmentSettings)
+from lateral_line_estimator.estimation.sample_rate import RATE_TOLERANCE
+from lateral_line_estimator.estimation.settings import DEFAULTS
+from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.offline.bag_evaluation import BagFrames
+from lateral_line_estimator.offline.bagio import BagReader
+import numpy as np
+
+#: Frame intervals, in sample periods, that are one sample: a longer one lost frames.
+_ONE_PERIOD = (0.5, 1.5)
+
+
+@dataclass(frozen=True)
+class BagRows:
+    """
+    The dataset rows of one bag (docs/datasets.md, joint protocol).
+
+    ``values`` (n, 7) the true states in ``layout.STATES`` order, SI; ``recording`` (n,)
+    and ``sample`` (n,) the recording of each row and its index in it, consecutive;
+    ``hpv`` (n, 9) smoothed HPVs in Pa; ``imu`` (n, 6) the raw accelerometer (m/s^2) and
+    gyro (rad/s), NaN where the frame had none; ``frames`` the frames the bag held.
+    """
+
+    values: np.ndarray
+    recording: np.ndarray
+    sample: np.ndarray
+    hpv: np.ndarray
+    imu: np.ndarray
+    frames: int
+
+    @property
+    def recordings(self):
+        """Return the number of recordings the rows hold."""
+        return len(np.unique(self.recording))
+
+
+def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namespace=None,
+             input_topics=DEFAULTS.input_topics, first_recording=0):
+    """
+    Return the :class:`BagRows` of a bag with ground truth.
+
+    ``pretreatment`` forms the HPVs (its ``rate_hz`` must be the bag's frame rate);
+    ``warmup_s`` (s) is dropped after each start, change or gap (module docstring);
+    ``namespace`` and ``input_topics`` choose the bag's topics as ``evaluate --bag``
+    does; recordings are numbered from ``first_recording``. A bag without ground truth,
+    at another frame rate, or whose tare frames had the flow on raises ``ValueError``.
+    """
+    if not warmup_s >= 0:
+        raise ValueError(f'warmup_s must be >= 0, got {warmup_s}')
+    with BagReader(bag_path, namespace) as bag:
+        frames = BagFrames(bag, replace(DEFAULTS, input_topics=input_topics))
+        read = list(frames)
+    if not frames.truth:
+        raise ValueError(f'{bag_path}: no ground truth (ground_truth/relative_states): a '
+                         'dataset needs the true states of every frame (docs/bags.md)')
+    tare = pretreatment.tare_samples
+    if len(read) <= tare:
+        raise ValueError(f"{bag_path}: {len(read)} frames, not more than the tare's {tare}")
+    stamps = np.array([frame.stamp_ns for frame in read], dtype=np.int64)
+    periods = np.diff(stamps) * 1e-9 * pretreatment.rate_hz
+    if abs(np.median(periods) - 1.0) > RATE_TOLERANCE:
+        raise ValueError(f'{bag_path}: frames come at '
+                         f'{pretreatment.rate_hz / np.median(periods):.1f} Hz, the '
+                         f'pretreatment is at {pretreatment.rate_hz:g} Hz')
+    missing = np.full(len(STATES), np.nan)
+    truth = np.array([frames.truth.get(int(stamp), missing) for stamp in stamps])
+    flow = np.array([frames.flow_on.get(int(stamp), False) for stamp in stamps], dtype=bool)
+    if flow[:tare].any():
+        raise ValueError(f'{bag_path}: the flow is on during the first {tare} frames, which '
+                         'the tare averages: record a still-water lead-in first')
+    accel = np.array([frame.accel_mps2 for frame in read], dtype=float)
+    imu = np.hstack([accel, np.array([frame.gyro_radps for frame in read], dtype=float)])
+    hpv = pretreat_recording(np.array([frame.pressure_pa for frame in read]), accel,
+                             pretreatment)
+    # A stretch starts at the first frame, after lost frames, where the flow comes on,
+    # and where the truth changes (or goes missing).
+    lost = (periods < _ONE_PERIOD[0]) | (periods > _ONE_PERIOD[1])
+    changed = ~np.all((truth[1:] == truth[:-1]) & np.isfinite(truth[1:]), axis=1)
+    starts = np.concatenate([[True], lost | changed | (flow[1:] & ~flow[:-1])])
+    stretch = np.cumsum(starts) - 1
+    since = np.arange(len(read)) - np.flatnonzero(starts)[stretch]
+    warmup = round(warmup_s * pretreatment.rate_hz)
+    kept = flow & np.all(np.isfinite(truth), axis=1) & (since >= warmup) \
+        & (np.arange(len(read)) >= tare)
+    # Recordings numbered in order among the stretches that keep rows.
+    numbers = np.unique(stretch[kept], return_inverse=True)[1]
+    return BagRows(values=truth[kept], recording=first_recording + numbers,
+                   sample=since[kept] - warmup, hpv=hpv[kept], imu=imu[kept],
+                   frames=len(read))

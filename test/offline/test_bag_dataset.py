@@ -1,0 +1,135 @@
+"""
+Bags with ground truth turned into a joint dataset: the robot's frames and pretreatment.
+
+Sessions are recorded with ``record_bag`` (the driver's byte path) and converted with
+``bag_rows`` and ``lateral-line dataset``; the HPVs must be those the estimator node's
+streaming pretreatment forms from the same frames.
+"""
+
+import json
+
+from lateral_line_estimator import cli
+from lateral_line_estimator.estimation.pretreatment import (PretreatmentSettings,
+                                                            StreamPretreatment)
+from lateral_line_estimator.frame_record import FRAME_TOPIC
+from lateral_line_estimator.layout import NOMINAL, STATES
+from lateral_line_estimator.offline.bag_dataset import bag_rows
+from lateral_line_estimator.offline.bag_evaluation import BagFrames
+from lateral_line_estimator.offline.bag_recording import record_bag, RecordSettings
+from lateral_line_estimator.offline.bagio import (BagReader, BagWriter, recorded_topics,
+                                                  TYPESTORE)
+from lateral_line_estimator.offline.datasets import read_dataset
+from lateral_line_estimator.sim.schedule import Schedule
+import numpy as np
+import pytest
+
+RATE_HZ = 50.0
+#: A short tare (1 s) keeps the sessions short; the lead-in covers it.
+PRETREATMENT = PretreatmentSettings(tare_samples=50)
+YAWS = (0.0, 0.2, -0.3)
+STEP_S, WARMUP_S, LEAD_IN_S = 3.0, 1.0, 1.2
+
+
+@pytest.fixture(scope='module')
+def session(tmp_path_factory):
+    """Record a yaw sweep, three 3 s steps after 1.2 s of still water, as whole frames."""
+    path = tmp_path_factory.mktemp('sessions') / 'sweep'
+    record_bag(path, Schedule.sweep('alpha', YAWS, STEP_S, lead_in_s=LEAD_IN_S),
+               RecordSettings(seed=3, input_topics=('frame',)))
+    return path
+
+
+def test_each_step_after_its_warm_up_is_one_recording_of_consecutive_samples(session):
+    rows = bag_rows(session, PRETREATMENT, WARMUP_S)
+    per_step = round((STEP_S - WARMUP_S) * RATE_HZ)
+    assert rows.frames == round((LEAD_IN_S + len(YAWS) * STEP_S) * RATE_HZ)
+    assert rows.recordings == len(YAWS) and len(rows.sample) == len(YAWS) * per_step
+    for number, yaw in enumerate(YAWS):
+        mine = rows.recording == number
+        assert list(rows.sample[mine]) == list(range(per_step))
+        assert set(rows.values[mine, STATES.index('alpha')]) == {yaw}
+    others = [STATES.index(state) for state in STATES if state != 'alpha']
+    np.testing.assert_array_equal(rows.values[:, others],
+                                  np.tile([NOMINAL.as_array()[k] for k in others],
+                                          (len(rows.sample), 1)))
+    assert np.isfinite(rows.hpv).all() and np.isfinite(rows.imu).all()
+
+
+def test_the_hpvs_are_the_estimator_nodes_streaming_pretreatment(session):
+    rows = bag_rows(session, PRETREATMENT, WARMUP_S)
+    stream = StreamPretreatment(PRETREATMENT)
+    stream.start_tare()
+    with BagReader(session) as bag:
+        streamed = [stream.push(frame.pressure_pa, frame.accel_mps2)
+                    for frame in BagFrames(bag)]
+    lead_in = round(LEAD_IN_S * RATE_HZ)
+    per_step, warmup = round((STEP_S - WARMUP_S) * RATE_HZ), round(WARMUP_S * RATE_HZ)
+    kept = [lead_in + step * round(STEP_S * RATE_HZ) + warmup + k
+            for step in range(len(YAWS)) for k in range(per_step)]
+    np.testing.assert_allclose(rows.hpv, np.array([streamed[k] for k in kept]),
+                               rtol=0, atol=1e-9)
+
+
+def test_lost_frames_start_a_new_recording_after_another_warm_up(session, tmp_path):
+    gappy = tmp_path / 'gappy'
+    lost = range(300, 305)  # in the second step
+    with BagReader(session) as bag, BagWriter(gappy) as out:
+        for topic, (msgtype, qos) in recorded_topics(('frame',)).items():
+            out.add_topic(topic, msgtype, qos)
+        for name, msgtype, log_ns, data in bag.raw_messages():
+            index = round((log_ns - bag.start_time_ns) * RATE_HZ * 1e-9)
+            if index not in lost:
+                out.write(bag.relative(name), log_ns, TYPESTORE.deserialize_cdr(data, msgtype))
+    whole = bag_rows(session, PRETREATMENT, WARMUP_S)
+    rows = bag_rows(gappy, PRETREATMENT, WARMUP_S)
+    assert rows.recordings == whole.recordings + 1
+    # The second step keeps its rows up to the gap, then loses the lost frames and the
+    # warm-up after them; what follows is a recording of its own.
+    warmup = round(WARMUP_S * RATE_HZ)
+    before_gap = lost[0] - (round((LEAD_IN_S + STEP_S) * RATE_HZ) + warmup)
+    assert len(rows.sample) == len(whole.sample) - (lost[-1] + 1 + warmup - lost[0])
+    assert list(rows.sample[rows.recording == 1]) == list(range(before_gap))
+
+
+def test_bags_without_truth_at_another_rate_or_without_still_water_are_refused(session,
+                                                                               tmp_path):
+    no_truth = tmp_path / 'no_truth'
+    with BagReader(session) as bag, BagWriter(no_truth) as out:
+        out.add_topic(FRAME_TOPIC, *recorded_topics(('frame',))[FRAME_TOPIC])
+        for name, msgtype, log_ns, data in bag.raw_messages():
+            if bag.relative(name) == FRAME_TOPIC:
+                out.write(FRAME_TOPIC, log_ns, TYPESTORE.deserialize_cdr(data, msgtype))
+    fast, flowing = tmp_path / 'fast', tmp_path / 'flowing'
+    record_bag(fast, Schedule.steady(NOMINAL, 2.0, lead_in_s=1.2),
+               RecordSettings(rate_hz=2 * RATE_HZ, input_topics=('frame',)))
+    record_bag(flowing, Schedule.steady(NOMINAL, 3.0, lead_in_s=0.5),
+               RecordSettings(input_topics=('frame',)))
+    with pytest.raises(ValueError, match='no ground truth'):
+        bag_rows(no_truth, PRETREATMENT)
+    with pytest.raises(ValueError, match='frames come at 100.0 Hz, the pretreatment is at 50'):
+        bag_rows(fast, PRETREATMENT)
+    with pytest.raises(ValueError, match='the flow is on during the first 50 frames'):
+        bag_rows(flowing, PRETREATMENT)
+
+
+def test_the_dataset_command_writes_what_train_reads(session, tmp_path, capsys):
+    out = tmp_path / 'data'
+    assert cli.main(['dataset', '--bag', str(session), '--bag', str(session), '--out',
+                     str(out), '--warmup-s', str(WARMUP_S), '--tare-samples', '50', '--imu',
+                     '--simulated']) == 0
+    dataset = read_dataset(out / 'joint.csv')
+    per_step = round((STEP_S - WARMUP_S) * RATE_HZ)
+    assert len(dataset.sample) == 2 * len(YAWS) * per_step
+    assert len(np.unique(dataset.recording)) == 2 * len(YAWS)  # numbered across bags
+    metadata = json.loads((out / 'pretreatment.json').read_text())
+    assert metadata['simulated'] is True and metadata['tare_samples'] == 50
+    assert metadata['experiments']['joint']['rows'] == len(dataset.sample)
+    models = tmp_path / 'models'
+    assert cli.main(['train', '--data', str(out), '--out', str(models), '--protocol', 'joint',
+                     '--states', 'alpha', '--sensors', 'all', '--features', 'window',
+                     '--window-s', '0.5', '--n-estimators', '5', '--cv-splits', '2',
+                     '--n-jobs', '1']) == 0
+    assert (models / 'manifest.json').exists()
+    capsys.readouterr()
+    assert cli.main(['dataset', '--bag', str(session), '--out', str(out)]) == 1
+    assert 'joint.csv exists already' in capsys.readouterr().err
