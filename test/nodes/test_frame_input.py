@@ -135,8 +135,12 @@ def test_estimates_on_the_frame_input_equal_those_on_the_per_sensor_topics(graph
                   if decoded['frame'][stamp] != decoded['sensors'][stamp]]
     counts = {name: node.sync.counts for name, node in estimators.items()}
     # The frame input saw the frames whole: partial where the board flagged a reading
-    # (of the frames that arrived: best effort may lose one).
-    received = len(decoded['frame'])
+    # (of the frames that arrived: best effort may lose one). The estimate saying the
+    # stream stopped, max_gap_s after the last frame, is no frame's.
+    states = estimators['frame'].estimator.states
+    received = sum(not all(estimate[state][2] & EstimateFlag.NO_FRAMES.value
+                           for state in states)
+                   for estimate in decoded['frame'].values())
     assert (len(flagged) + len(imu_flagged) - (len(frames) - received)
             <= counts['frame'].partial <= len(flagged) + len(imu_flagged))
     assert counts['frame'].late_messages == 0
