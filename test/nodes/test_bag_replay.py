@@ -222,18 +222,25 @@ def check_equals_evaluate(estimator, listener, bundle, bag, settings):
         assert mismatched == 0 and len(poses) == SWEEP_FRAMES
 
 
-def test_replay_into_the_estimator_node_equals_evaluate(graph, bag_bundle, sweep_bag):
-    """Estimates at every stamp equal, except around frames with dropped messages."""
-    # The bag has the per-sensor topics only (recorded before the whole-frame one).
-    estimator, settings = estimator_as_launched(graph, bag_bundle, 'sensors')
+def replayed_into_the_estimator(graph, bundle, bag, input_topics, topics):
+    """Replay ``topics`` of ``bag`` at its timing into an estimator as launched."""
+    estimator, settings = estimator_as_launched(graph, bundle, input_topics)
     listener = Listener(graph, [(Float64MultiArray, 'relative_states', RELIABLE),
                                 (PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
-    replay = replay_node(graph, sweep_bag, rate=1.0, start_delay_s=1.0, topics=SENSOR_TOPICS)
+    replay = replay_node(graph, bag, rate=1.0, start_delay_s=1.0, topics=topics)
     assert wait_for(lambda: listener.matched() and all(
         publisher.get_subscription_count() > 0
         for publisher in replay.publishers_by_topic.values()))
     replay.start()
     assert replay.finished.wait(60)
+    return estimator, settings, listener
+
+
+def test_replay_into_the_estimator_node_equals_evaluate(graph, bag_bundle, sweep_bag):
+    """Estimates at every stamp equal, except around frames with dropped messages."""
+    # The bag has the per-sensor topics only (recorded before the whole-frame one).
+    estimator, settings, listener = replayed_into_the_estimator(
+        graph, bag_bundle, sweep_bag, 'sensors', SENSOR_TOPICS)
     check_equals_evaluate(estimator, listener, bag_bundle, sweep_bag, settings)
 
 
@@ -242,15 +249,8 @@ def test_a_bag_of_whole_frames_replayed_into_the_estimator_node_equals_evaluate(
     """A bag of the driver's lateral_line/frame, as the robot records it, replays too."""
     frames_bag = tmp_path / 'frames'
     record_bag(frames_bag, SWEEP, RecordSettings(seed=SWEEP_SEED, input_topics=('frame',)))
-    estimator, settings = estimator_as_launched(graph, bag_bundle, 'frame')
-    listener = Listener(graph, [(Float64MultiArray, 'relative_states', RELIABLE),
-                                (PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
-    replay = replay_node(graph, frames_bag, rate=1.0, start_delay_s=1.0, topics=[FRAME_TOPIC])
-    assert wait_for(lambda: listener.matched() and all(
-        publisher.get_subscription_count() > 0
-        for publisher in replay.publishers_by_topic.values()))
-    replay.start()
-    assert replay.finished.wait(60)
+    estimator, settings, listener = replayed_into_the_estimator(
+        graph, bag_bundle, frames_bag, 'frame', [FRAME_TOPIC])
     # evaluate on the per-sensor recording of the same session: the same frames.
     check_equals_evaluate(estimator, listener, bag_bundle, sweep_bag, settings)
     assert estimator.bad_frame_messages == 0
