@@ -1,11 +1,11 @@
 """
-Flume sessions recorded as bags, turned into a joint-protocol dataset to train on.
+Flume sessions recorded as bags, turned into a dataset to train on or to compare.
 
 A lab that trains on its own flume records its sessions on the robot: the driver's
 topics (per sensor or the whole frame) and the rig's ground truth on
 ``ground_truth/relative_states`` and ``ground_truth/flow_on`` (docs/bags.md), or
-simulates them with ``lateral-line record``. :func:`bag_rows` turns one bag into rows of
-``joint.csv`` (docs/datasets.md) by the robot's own path: the bag's frames as the
+simulates them with ``lateral-line record``. :func:`bag_rows` turns one bag into dataset
+rows (docs/datasets.md) by the robot's own path: the bag's frames as the
 estimator node gets them (:class:`~lateral_line_estimator.offline.bag_evaluation.BagFrames`),
 then the batch pretreatment ``pretreat_recording`` tared on the bag's first
 ``tare_samples`` frames, its still-water lead-in, as the node tares at start.
@@ -13,7 +13,9 @@ then the batch pretreatment ``pretreat_recording`` tared on the bag's first
 Rows are the frames with the flow on, at least ``warmup_s`` after the flow started, the
 true states changed, or frames were lost: the wake, the smoothing and the attitude
 filter need that long to settle. Each stretch between such events is one recording, the
-unit the grouped cross-validation holds out.
+unit the grouped cross-validation holds out. :func:`join_rows` numbers the recordings of
+several bags in one file; :func:`swept_state` names the study experiment a
+one-at-a-time session belongs to.
 """
 
 from dataclasses import dataclass, replace
@@ -22,13 +24,17 @@ from lateral_line_estimator.estimation.pretreatment import (pretreat_recording,
                                                             PretreatmentSettings)
 from lateral_line_estimator.estimation.sample_rate import RATE_TOLERANCE
 from lateral_line_estimator.estimation.settings import DEFAULTS
-from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.layout import NOMINAL, STATE_SPECS, STATES
 from lateral_line_estimator.offline.bag_evaluation import BagFrames
 from lateral_line_estimator.offline.bagio import BagReader
 import numpy as np
 
 #: Frame intervals, in sample periods, that are one sample: a longer one lost frames.
 _ONE_PERIOD = (0.5, 1.5)
+
+#: How far a true state may sit from its nominal value, as a share of its study grid's
+#: span, and still count as held there: a rig's set points, rounded on the way.
+NOMINAL_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -56,14 +62,14 @@ class BagRows:
 
 
 def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namespace=None,
-             input_topics=DEFAULTS.input_topics, first_recording=0):
+             input_topics=DEFAULTS.input_topics):
     """
     Return the :class:`BagRows` of a bag with ground truth.
 
     ``pretreatment`` forms the HPVs (its ``rate_hz`` must be the bag's frame rate);
     ``warmup_s`` (s) is dropped after each start, change or gap (module docstring);
     ``namespace`` and ``input_topics`` choose the bag's topics as ``evaluate --bag``
-    does; recordings are numbered from ``first_recording``. A bag without ground truth,
+    does; recordings are numbered from 0. A bag without ground truth,
     at another frame rate, or whose tare frames had the flow on raises ``ValueError``.
     """
     if not warmup_s >= 0:
@@ -105,6 +111,41 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
         & (np.arange(len(read)) >= tare)
     # Recordings numbered in order among the stretches that keep rows.
     numbers = np.unique(stretch[kept], return_inverse=True)[1]
-    return BagRows(values=truth[kept], recording=first_recording + numbers,
+    return BagRows(values=truth[kept], recording=numbers,
                    sample=since[kept] - warmup, hpv=hpv[kept], imu=imu[kept],
                    frames=len(read))
+
+
+def join_rows(parts):
+    """Return the :class:`BagRows` of several bags in one, recordings numbered across them."""
+    offsets = np.cumsum([0] + [rows.recordings for rows in parts])
+    return BagRows(
+        values=np.concatenate([rows.values for rows in parts]),
+        recording=np.concatenate([rows.recording + offset
+                                  for rows, offset in zip(parts, offsets)]),
+        sample=np.concatenate([rows.sample for rows in parts]),
+        hpv=np.concatenate([rows.hpv for rows in parts]),
+        imu=np.concatenate([rows.imu for rows in parts]),
+        frames=sum(rows.frames for rows in parts))
+
+
+def swept_state(rows, source):
+    """
+    Return the one state that a one-at-a-time session (study protocol) sweeps.
+
+    ``rows`` are the session's :class:`BagRows`. Every other state must sit at its
+    nominal value (``layout.NOMINAL``, within ``NOMINAL_TOLERANCE`` of its grid's span)
+    on every row; rows at the nominal values belong to the swept state's experiment, as
+    the grid holds its nominal value. A session that moves several states, or none,
+    raises ``ValueError`` naming ``source`` and the states.
+    """
+    spans = np.array([np.ptp(STATE_SPECS[state].grid) for state in STATES])
+    off = np.abs(rows.values - NOMINAL.as_array()) > NOMINAL_TOLERANCE * spans
+    moved = [state for state, any_off in zip(STATES, off.any(axis=0)) if any_off]
+    if len(moved) == 1:
+        return moved[0]
+    if not moved:
+        raise ValueError(f'{source}: every row has the nominal states, so it sweeps none: '
+                         'record the whole sweep of a state in one bag')
+    raise ValueError(f'{source}: the states {", ".join(moved)} leave their nominal values, '
+                     'so it is no one-at-a-time session: write it with --protocol joint')

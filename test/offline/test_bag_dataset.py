@@ -1,9 +1,9 @@
 """
-Bags with ground truth turned into a joint dataset: the robot's frames and pretreatment.
+Bags with ground truth turned into datasets: the robot's frames and pretreatment.
 
 Sessions are recorded with ``record_bag`` (the driver's byte path) and converted with
-``bag_rows`` and ``lateral-line dataset``; the HPVs must be those the estimator node's
-streaming pretreatment forms from the same frames.
+``bag_rows`` and ``lateral-line dataset`` (joint and study protocols); the HPVs must be
+those the estimator node's streaming pretreatment forms from the same frames.
 """
 
 import json
@@ -13,7 +13,8 @@ from lateral_line_estimator.estimation.pretreatment import (PretreatmentSettings
                                                             StreamPretreatment)
 from lateral_line_estimator.frame_record import FRAME_TOPIC
 from lateral_line_estimator.layout import NOMINAL, STATES
-from lateral_line_estimator.offline.bag_dataset import bag_rows
+from lateral_line_estimator.offline.bag_dataset import (bag_rows, BagRows, join_rows,
+                                                        swept_state)
 from lateral_line_estimator.offline.bag_evaluation import BagFrames
 from lateral_line_estimator.offline.bag_recording import record_bag, RecordSettings
 from lateral_line_estimator.offline.bagio import (BagReader, BagWriter, recorded_topics,
@@ -132,4 +133,81 @@ def test_the_dataset_command_writes_what_train_reads(session, tmp_path, capsys):
     assert (models / 'manifest.json').exists()
     capsys.readouterr()
     assert cli.main(['dataset', '--bag', str(session), '--out', str(out)]) == 1
+    assert 'holds a dataset already' in capsys.readouterr().err
+    (out / 'pretreatment.json').unlink()
+    assert cli.main(['dataset', '--bag', str(session), '--out', str(out), '--warmup-s',
+                     str(WARMUP_S), '--tare-samples', '50']) == 1
     assert 'joint.csv exists already' in capsys.readouterr().err
+
+
+def _rows(values):
+    """Return BagRows of one recording per row of ``values`` (n, 7), one sample each."""
+    count = len(values)
+    return BagRows(values=np.asarray(values, dtype=float), recording=np.arange(count),
+                   sample=np.zeros(count, dtype=int), hpv=np.zeros((count, 9)),
+                   imu=np.zeros((count, 6)), frames=count)
+
+
+def test_a_session_belongs_to_the_one_state_it_moves_off_nominal(session):
+    assert swept_state(bag_rows(session, PRETREATMENT, WARMUP_S), session) == 'alpha'
+    nominal = NOMINAL.as_array()
+    pitched = nominal.copy()
+    pitched[STATES.index('beta')] = 0.1
+    # Set points that went through a float32 on the rig still count as nominal.
+    rounded = np.float32(nominal).astype(float)
+    assert swept_state(_rows([rounded, pitched]), 'pitch') == 'beta'
+    both = pitched.copy()
+    both[STATES.index('A')] = 0.2
+    with pytest.raises(ValueError, match='formation: the states A, beta leave their nominal '
+                                         'values.*--protocol joint'):
+        swept_state(_rows([pitched, both]), 'formation')
+    with pytest.raises(ValueError, match='still: every row has the nominal states'):
+        swept_state(_rows([nominal, nominal]), 'still')
+
+
+def test_joined_bags_number_their_recordings_one_after_the_other():
+    first, second = _rows(np.zeros((3, 7))), _rows(np.ones((2, 7)))
+    joined = join_rows([first, second])
+    assert list(joined.recording) == [0, 1, 2, 3, 4] and joined.frames == 5
+    np.testing.assert_array_equal(joined.values, np.vstack([first.values, second.values]))
+
+
+def test_study_sessions_become_the_files_that_fidelity_and_train_read(session, tmp_path,
+                                                                      capsys):
+    amplitudes = (0.1, 0.3)
+    sweep = tmp_path / 'amplitude'
+    record_bag(sweep, Schedule.sweep('A', amplitudes, STEP_S, lead_in_s=LEAD_IN_S),
+               RecordSettings(seed=4, input_topics=('frame',)))
+    out = tmp_path / 'study'
+    assert cli.main(['dataset', '--protocol', 'study', '--bag', str(session), '--bag',
+                     str(sweep), '--bag', str(session), '--out', str(out), '--warmup-s',
+                     str(WARMUP_S), '--tare-samples', '50', '--simulated']) == 0
+    per_step = round((STEP_S - WARMUP_S) * RATE_HZ)
+    yaw = read_dataset(out / 'alpha.csv')
+    assert yaw.states == ('alpha',) and len(yaw.sample) == 2 * len(YAWS) * per_step
+    assert set(yaw.values) == set(YAWS)
+    assert len(np.unique(yaw.recording)) == 2 * len(YAWS)  # both bags, numbered across
+    amplitude = read_dataset(out / 'A.csv')
+    assert set(amplitude.values) == set(amplitudes)
+    np.testing.assert_array_equal(np.unique(amplitude.recording), [0, 1])
+    metadata = json.loads((out / 'pretreatment.json').read_text())
+    assert metadata['experiments'] == {
+        'alpha': {'file': 'alpha.csv', 'rows': len(yaw.sample), 'recordings': 6},
+        'A': {'file': 'A.csv', 'rows': len(amplitude.sample), 'recordings': 2}}
+    capsys.readouterr()
+    assert cli.main(['fidelity', '--data', str(out), '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report['experiments']) == {'alpha', 'A'}
+    # The grouped cross-validation holds out recordings per value: the yaw sweep, recorded
+    # twice, has two of each; the amplitude sweep, once, is refused.
+    models = tmp_path / 'models'
+    assert cli.main(['train', '--data', str(out), '--out', str(models), '--protocol', 'study',
+                     '--states', 'alpha', '--sensors', 'all', '--features', 'window',
+                     '--window-s', '0.5', '--n-estimators', '5', '--cv-splits', '2',
+                     '--n-jobs', '1']) == 0
+    assert (models / 'manifest.json').exists()
+    capsys.readouterr()
+    assert cli.main(['train', '--data', str(out), '--out', str(tmp_path / 'refused'),
+                     '--protocol', 'study', '--states', 'A', '--sensors', 'all',
+                     '--features', 'window', '--n-estimators', '5', '--n-jobs', '1']) == 1
+    assert 'at least two recordings per value' in capsys.readouterr().err
