@@ -41,11 +41,15 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_msgs.msg import Bool, Float64MultiArray
 from support.bag_data import SWEEP, SWEEP_FRAMES, SWEEP_SEED
-from support.ros_graph import RosGraph, wait_for
+from support.ros_graph import outputs_matched, RosGraph, wait_for
 import yaml
 
 BEST_EFFORT = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
 RELIABLE = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+#: The estimator's outputs that the parity tests compare with evaluate.
+ESTIMATE_OUTPUTS = [(Float64MultiArray, 'relative_states', RELIABLE),
+                    (PoseWithCovarianceStamped, 'relative_pose', RELIABLE)]
+ESTIMATE_LEAVES = [topic for _, topic, _ in ESTIMATE_OUTPUTS]
 SENSOR_TOPICS = [*PRESSURE_TOPICS.values(), IMU_TOPIC]
 SHORT_FRAMES = 150
 
@@ -120,14 +124,15 @@ def test_replay_publishes_the_recorded_messages_with_their_qos_and_timing(graph,
     # 3 s of recorded time at twice the speed, after the 0.5 s delay.
     assert 0.5 + 0.95 * 1.49 < elapsed < 0.5 + 1.49 + 2.0
     truth = listener.received['ground_truth/relative_states']
-    assert wait_for(lambda: len(truth) == SHORT_FRAMES)
+    flow_on = listener.received['ground_truth/flow_on']
+    assert wait_for(lambda: len(truth) == len(flow_on) == SHORT_FRAMES)
     expected = {m[3]: m[4] for m in bag_messages(short_bag, 'pressure') if m[2] == 'P0'}
     pressures = listener.received['pressure/p0']
     assert len(pressures) >= 0.98 * SHORT_FRAMES  # best effort: a rare loss is allowed
     assert all(message.fluid_pressure == expected[stamp_ns(message.header)]
                for message in pressures)
-    flow = [message.data for message in listener.received['ground_truth/flow_on']]
-    assert flow == [m[2] for m in bag_messages(short_bag, 'flow_on')]
+    assert [message.data for message in flow_on] == [m[2] for m in
+                                                     bag_messages(short_bag, 'flow_on')]
     assert replay.published['/fish2/imu/data_raw'] == SHORT_FRAMES
 
 
@@ -181,12 +186,14 @@ def estimator_as_launched(graph, bundle, input_topics):
 def check_equals_evaluate(estimator, listener, bundle, bag, settings):
     """Every estimate equals ``evaluate``'s at its stamp, but around damaged frames."""
     counts = estimator.sync.counts
-    poses = listener.received['relative_pose']
-    assert wait_for(lambda: len(poses) == counts.complete + counts.partial, 5)
-    time.sleep(0.3)  # nothing more may arrive (before max_gap_s, 0.5 s, has passed)
-    states = list(listener.received['relative_states'])
-    poses = list(poses)
-    assert len(states) == len(poses) == counts.complete + counts.partial
+    received_states = listener.received['relative_states']
+    received_poses = listener.received['relative_pose']
+    # Once the estimator has found the stream lost, every frame's estimate is out, and the
+    # lost-stream estimates follow them in order (reliable): the first ones are the frames'.
+    assert wait_for(lambda: estimator.stream_lost, 10)
+    frames = counts.complete + counts.partial
+    assert wait_for(lambda: min(len(received_states), len(received_poses)) > frames, 5)
+    states, poses = received_states[:frames], received_poses[:frames]
 
     expected = estimate_bag(load_bundle(bundle), bag, settings=settings)
     row_of = {int(stamp): row for row, stamp in enumerate(expected.stamp_ns)}
@@ -207,8 +214,7 @@ def check_equals_evaluate(estimator, listener, bundle, bag, settings):
           f'messages, {counts.late_messages} late messages, {mismatched} mismatches')
     assert damaged_frames <= 0.02 * SWEEP_FRAMES
     # Once the bag is over the estimator says the stream stopped: every state NaN.
-    assert wait_for(lambda: len(listener.received['relative_states']) > len(states), 5)
-    for message in listener.received['relative_states'][len(states):]:
+    for message in received_states[frames:]:
         values, stds = decode_relative_states(message)
         assert all(math.isnan(value) for value in values.values())
     # A held pressure reaches the smoothing, feature and aggregation windows; a held IMU
@@ -225,12 +231,11 @@ def check_equals_evaluate(estimator, listener, bundle, bag, settings):
 def replayed_into_the_estimator(graph, bundle, bag, input_topics, topics):
     """Replay ``topics`` of ``bag`` at its timing into an estimator as launched."""
     estimator, settings = estimator_as_launched(graph, bundle, input_topics)
-    listener = Listener(graph, [(Float64MultiArray, 'relative_states', RELIABLE),
-                                (PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
+    listener = Listener(graph, ESTIMATE_OUTPUTS)
     replay = replay_node(graph, bag, rate=1.0, start_delay_s=1.0, topics=topics)
-    assert wait_for(lambda: listener.matched() and all(
-        publisher.get_subscription_count() > 0
-        for publisher in replay.publishers_by_topic.values()))
+    assert wait_for(lambda: listener.matched() and outputs_matched(estimator, *ESTIMATE_LEAVES)
+                    and all(publisher.get_subscription_count() > 0
+                            for publisher in replay.publishers_by_topic.values()))
     replay.start()
     assert replay.finished.wait(60)
     return estimator, settings, listener
@@ -278,13 +283,12 @@ def test_the_bag_as_whole_frames_into_the_estimator_node_equals_evaluate(graph, 
                                                                          sweep_bag):
     """The frame input gives evaluate's estimates too: the bag's frames, published whole."""
     estimator, settings = estimator_as_launched(graph, bag_bundle, 'frame')
-    listener = Listener(graph, [(Float64MultiArray, 'relative_states', RELIABLE),
-                                (PoseWithCovarianceStamped, 'relative_pose', RELIABLE)])
+    listener = Listener(graph, ESTIMATE_OUTPUTS)
     board = graph.add(rclpy.create_node('board', namespace=graph.namespace,
                                         context=graph.context))
     publisher = board.create_publisher(PointCloud2, FRAME_TOPIC, RELIABLE)
-    assert wait_for(lambda: listener.matched() and publisher.get_subscription_count() > 0)
-    time.sleep(0.5)
+    assert wait_for(lambda: listener.matched() and outputs_matched(estimator, *ESTIMATE_LEAVES)
+                    and publisher.get_subscription_count() > 0)
     frames = bag_frames(sweep_bag)
     assert len(frames) == SWEEP_FRAMES
     message = FrameMessage('lateral_line/array')
@@ -307,15 +311,14 @@ def test_a_looped_bag_is_estimated_on_every_pass(graph, bag_bundle, short_bag):
                                 (DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)])
     replay = replay_node(graph, short_bag, rate=2.0, start_delay_s=0.5, loop=True,
                          topics=SENSOR_TOPICS)
-    assert wait_for(lambda: listener.matched() and all(
-        publisher.get_subscription_count() > 0
-        for publisher in replay.publishers_by_topic.values()))
+    assert wait_for(lambda: listener.matched() and outputs_matched(estimator, 'relative_pose')
+                    and all(publisher.get_subscription_count() > 0
+                            for publisher in replay.publishers_by_topic.values()))
     replay.start()
     assert wait_for(lambda: replay.loops >= 2, 30)
-    graph.executor.remove_node(replay)
-    graph.nodes.remove(replay)
-    replay.destroy_node()
-    time.sleep(0.3)  # the last messages on their way
+    graph.remove(replay)
+    # Every frame it sent has been estimated once the estimator finds the stream lost.
+    assert wait_for(lambda: estimator.stream_lost)
     first_stamp, last_stamp = (stamp for stamp, *_ in bag_frames(short_bag)[::SHORT_FRAMES - 1])
     in_bag = [stamp_ns(pose.header) for pose in listener.received['relative_pose']
               if first_stamp <= stamp_ns(pose.header) <= last_stamp]
@@ -355,7 +358,5 @@ def test_loop_starts_again_until_stopped(graph, short_bag):
     assert wait_for(lambda: replay.loops >= 2)
     assert not replay.finished.is_set()
     assert replay.published['/fish2/ground_truth/flow_on'] >= 2 * SHORT_FRAMES
-    graph.executor.remove_node(replay)
-    graph.nodes.remove(replay)
-    replay.destroy_node()
+    graph.remove(replay)
     assert replay.finished.is_set()

@@ -26,7 +26,8 @@ import rclpy.time
 from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_srvs.srv import Trigger
 from support.estimator_data import simulate, TARE_SAMPLES
-from support.ros_graph import EstimateCollector, side_node, start_estimator, wait_for
+from support.ros_graph import (EstimateCollector, outputs_matched, side_node, start_estimator,
+                               wait_for)
 import yaml
 
 YAW = 0.35
@@ -108,30 +109,37 @@ def test_estimates_every_frame_near_the_truth_and_retares_on_request(graph, smal
     publisher = StreamPublisher(side_node(graph, 'board'),
                                 simulate(NOMINAL.replace(alpha=YAW), 200, seed=31), 50.0,
                                 input_topics)
-    assert wait_for(lambda: publisher.matched())
+    assert wait_for(lambda: publisher.matched() and outputs_matched(node))
     publisher.start()
     publisher.join()
     frames = len(publisher.sent_stamps)
+    # Once the estimator finds the stream lost it has estimated every frame it got, and
+    # its lost-stream estimates follow in order (reliable): the first ones are the frames'.
+    assert wait_for(lambda: node.stream_lost)
+    counts = node.sync.counts
+    estimated = counts.complete + counts.partial
     # One estimate per frame, stamped like the frame (best effort may lose a few).
-    assert wait_for(lambda: len(collector.states) >= 0.98 * frames, timeout_s=5.0), \
-        (len(collector.states), frames, collector.estimator_values())
-    pose_stamps = [(p.header.stamp.sec, p.header.stamp.nanosec) for p in collector.poses]
-    assert set(pose_stamps) <= set(publisher.sent_stamps)
-    assert len(pose_stamps) >= 0.98 * frames
-    assert collector.poses[-1].header.frame_id == 'base_link'
-    decoded = [decode_relative_states(m) for _, m in collector.states]
+    assert estimated >= 0.98 * frames, (estimated, frames, collector.estimator_values())
+    assert wait_for(lambda: min(len(collector.estimates), len(collector.poses),
+                                len(collector.states)) > estimated)
+    estimates, poses = collector.estimates[:estimated], collector.poses[:estimated]
+    states = [message for _, message in collector.states[:estimated]]
+    assert {(p.header.stamp.sec, p.header.stamp.nanosec) for p in poses} \
+        <= set(publisher.sent_stamps)
+    assert poses[-1].header.frame_id == 'base_link'
+    decoded = [decode_relative_states(message) for message in states]
     assert all(math.isnan(values['alpha']) for values, _ in decoded[:TARE_SAMPLES - 5])
-    check_relative_estimates(collector, publisher.sent_stamps)
+    check_relative_estimates(estimates, states, poses, publisher.sent_stamps)
     yaw = np.array([values['alpha'] for values, _ in decoded[-100:]])
     assert np.isfinite(yaw).all() and abs(np.median(yaw) - YAW) < 0.1
     assert all(math.isnan(values['d']) for values, _ in decoded)  # no model for d
     assert np.isfinite([stds['alpha'] for _, stds in decoded[-100:]]).all()
-    for pose in collector.poses:
+    for pose in poses:
         covariance = np.array(pose.pose.covariance).reshape(6, 6)
         assert np.isfinite(covariance).all() and covariance[2, 2] == UNOBSERVED_VARIANCE
         q = pose.pose.pose.orientation
         assert np.isfinite([q.x, q.y, q.z, q.w]).all()
-    last = collector.poses[-1]
+    last = poses[-1]
     assert 0.0 < np.array(last.pose.covariance)[35] < 0.1  # yaw observed: forest spread^2
 
     def frames_seen():
@@ -162,15 +170,14 @@ def test_estimates_every_frame_near_the_truth_and_retares_on_request(graph, smal
     assert collector.estimator_values().get('tare') in ('taring', 'done')
 
 
-def check_relative_estimates(collector, sent_stamps):
+def check_relative_estimates(estimates, states, poses, sent_stamps):
     """relative_estimates: one per frame, the frame's stamp, relative_states' numbers, flags."""
-    assert wait_for(lambda: len(collector.estimates) == len(collector.states))
-    stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in collector.estimates]
-    assert stamps == [(p.header.stamp.sec, p.header.stamp.nanosec) for p in collector.poses]
+    stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in estimates]
+    assert stamps == [(p.header.stamp.sec, p.header.stamp.nanosec) for p in poses]
     assert set(stamps) <= set(sent_stamps)
-    assert {m.header.frame_id for m in collector.estimates} == {'base_link'}
+    assert {m.header.frame_id for m in estimates} == {'base_link'}
     flags_seen = set()
-    for message, (_, array) in zip(collector.estimates, collector.states):
+    for message, array in zip(estimates, states, strict=True):
         record = decode_relative_estimates(message)
         values, stds = decode_relative_states(array)
         assert list(record) == list(STATES)
@@ -184,7 +191,7 @@ def check_relative_estimates(collector, sent_stamps):
         assert record['d'][2] == NOT_ESTIMATED  # the small bundle has no model for d
     # The tare, then the window filling, then valid estimates, each with its own flag.
     assert {EstimateFlag.TARING.value, 0} <= flags_seen, flags_seen
-    assert collector.estimates[0].fields[1].name == 'd_std'
+    assert estimates[0].fields[1].name == 'd_std'
 
 
 def test_publishes_at_the_configured_rate(graph, small_bundle):

@@ -104,6 +104,12 @@ class RosGraph:
         self.executor.add_node(node)
         return node
 
+    def remove(self, node):
+        """Take ``node`` out of the graph and destroy it: it publishes nothing more."""
+        self.executor.remove_node(node)
+        self.nodes.remove(node)
+        node.destroy_node()
+
     def collector(self):
         return Collector(self.add(rclpy.create_node(
             'collector', namespace=self.namespace, context=self.context)))
@@ -133,6 +139,24 @@ def wait_for(condition, timeout_s=10.0):
     return False
 
 
+def wait_until_quiet(*received, quiet_s=0.3, timeout_s=10.0):
+    """
+    Wait until the lists ``received`` have equal lengths that stay put for ``quiet_s``.
+
+    For after a publisher was stopped: the messages it sent last may still be on their
+    way, the pieces of one estimate on different topics.
+    """
+    def lengths():
+        return [len(messages) for messages in received]
+
+    def quiet():
+        before = lengths()
+        time.sleep(quiet_s)
+        return len(set(before)) == 1 and lengths() == before
+
+    return wait_for(quiet, timeout_s)
+
+
 def subscribed(driver, collector):
     """Return True once the driver knows the collector listens on each of its topics."""
     # The driver publishes a topic once its matched event has run, which may come after
@@ -144,6 +168,35 @@ def subscribed(driver, collector):
 def connected(driver, collector):
     """Return True once the port is open and the driver knows the collector listens."""
     return driver.link.status()['port_state'] == 'open' and subscribed(driver, collector)
+
+
+def outputs_matched(estimator, *leaves):
+    """
+    Return True once the estimator knows someone listens on each output named.
+
+    ``leaves`` are topic names in the node's namespace (``relative_pose``, ...); none
+    names every output. As the driver's, an output is published once its matched event
+    has run.
+    """
+    return all(output.publisher.subscriptions > 0 for output in estimator._outputs
+               if not leaves or output.publisher.publisher.topic_name.rsplit('/', 1)[1]
+               in leaves)
+
+
+def driver_on(graph, collector, board_path, port, ready=None, **parameters):
+    """
+    Start a driver whose port appears only once its topics are matched, then open it.
+
+    A driver on the board's port from the start reads frames while the matched events
+    are still on their way, and counts frames that reached no topic, or only some: under
+    load the totals then differ by a frame. ``port`` is a symlink made after the driver
+    knows the collector listens and ``ready(driver)`` holds, if given.
+    """
+    driver = graph.driver(port=str(port), reconnect_period_s=0.05, **parameters)
+    assert wait_for(lambda: subscribed(driver, collector) and (ready is None or ready(driver)))
+    port.symlink_to(board_path)
+    assert wait_for(lambda: connected(driver, collector))
+    return driver
 
 
 class EstimateCollector:
@@ -158,12 +211,17 @@ class EstimateCollector:
                                  self.poses.append, 1000)
         subscribe_diagnostics(node, self.diagnostics)
 
-    def estimator_values(self):
+    def estimator_status(self):
+        """Return the estimator's last diagnostic status, or None before its first."""
         for array in reversed(self.diagnostics):
             for status in array.status:
                 if status.name.endswith('estimator'):
-                    return values_of(status)
-        return {}
+                    return status
+        return None
+
+    def estimator_values(self):
+        status = self.estimator_status()
+        return {} if status is None else values_of(status)
 
 
 def start_estimator(graph, bundle_dir, cli_args=None, **parameters):

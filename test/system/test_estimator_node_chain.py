@@ -14,7 +14,8 @@ import time
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
 import numpy as np
 import pytest
-from support.ros_graph import EstimateCollector, side_node, start_estimator, wait_for
+from support.ros_graph import (EstimateCollector, side_node, start_estimator, wait_for,
+                               wait_until_quiet)
 
 DEG = math.pi / 180.0
 LEAD_IN_S, HOLD_S, STEP_RAD = 2.0, 3.0, 30 * DEG
@@ -50,8 +51,8 @@ def board(tmp_path):
 
 
 def test_estimates_follow_a_yaw_step_through_driver_and_estimator(graph, board, small_bundle):
-    start_estimator(graph, small_bundle,
-                    publish_rate_hz=PUBLISH_RATE_HZ, aggregation_samples=25)
+    estimator = start_estimator(graph, small_bundle,
+                                publish_rate_hz=PUBLISH_RATE_HZ, aggregation_samples=25)
     collector = EstimateCollector(side_node(graph, 'collector'))
     link, started = board()
     # The driver waits for the link and opens it within its reconnect period.
@@ -60,6 +61,9 @@ def test_estimates_follow_a_yaw_step_through_driver_and_estimator(graph, board, 
     end_time = step_time + HOLD_S
     # Past the end by more than max_gap_s (0.5 s): the lost stream is reported too.
     assert wait_for(lambda: time.time() > end_time + 1.5, timeout_s=3 * HOLD_S + LEAD_IN_S)
+    # Lost-stream estimates keep coming: stop the estimator, then read what it sent.
+    graph.remove(estimator)
+    assert wait_until_quiet(collector.states, collector.poses)
     arrivals = np.array([t for t, _ in collector.states])
     yaw = np.array([decode_relative_states(m)[0]['alpha'] for _, m in collector.states])
     stamps = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec

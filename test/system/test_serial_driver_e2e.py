@@ -15,7 +15,7 @@ from lateral_line_estimator.driver.protocol import make_parser
 from lateral_line_estimator.nodes.diagnostics import values_of
 import numpy as np
 import pytest
-from support.ros_graph import connected, RosGraph, subscribed, wait_for
+from support.ros_graph import driver_on, RosGraph, wait_for
 
 BOARD = [sys.executable, '-m', 'lateral_line_estimator.commands.virtual_stm32', '--lead-in-s',
          '0.5']
@@ -65,29 +65,16 @@ def received_seqs(collector, sent):
             for array, imu in zip(collector.arrays, collector.imu, strict=True)]
 
 
-def driver_on(graph, collector, board_path, tmp_path, **parameters):
-    """
-    Start a driver whose port appears only once the collector has matched its topics.
-
-    A driver on the board's port from the start reads frames while the matched events
-    are still on their way, and counts frames that reached no topic, or only some: under
-    load the totals then differ by a frame. The port is a symlink made after matching.
-    """
-    port = tmp_path / 'port'
-    driver = graph.driver(port=str(port), reconnect_period_s=0.05, **parameters)
-    assert wait_for(lambda: subscribed(driver, collector))
-    port.symlink_to(board_path)
-    assert wait_for(lambda: connected(driver, collector))
-    return driver
-
-
 def settle(driver, collector, arrays=True):
     """Wait for the board's exit to reach the driver and all messages the collector."""
     assert wait_for(lambda: driver.link.status()['port_state'] == 'waiting for port')
     frames = driver.link.status()['frames']
     assert wait_for(lambda: len(collector.imu) == len(collector.pressure['pl1']) == frames
                     and len(collector.arrays) == (frames if arrays else 0))
-    assert wait_for(lambda: collector.link_values().get('frames') == str(frames))
+    # A report made while the board drained its end already has the final count, but
+    # still says 'open': wait for one made after the port went.
+    assert wait_for(lambda: collector.link_values().get('frames') == str(frames)
+                    and collector.link_values().get('port_state') == 'waiting for port')
     return collector.link_values()
 
 
@@ -95,7 +82,7 @@ def test_every_frame_arrives_with_the_values_sent(graph, boards, tmp_path):  # n
     process, path, stats_path, sent_log = boards(tmp_path, '--duration', '4',
                                                  '--state', 'A=0.4')
     collector = graph.collector()
-    driver = driver_on(graph, collector, path, tmp_path, diagnostics_period_s=0.25)
+    driver = driver_on(graph, collector, path, tmp_path / 'port', diagnostics_period_s=0.25)
     stats = finish(process, stats_path)
     sent = sent_frames(sent_log)
     first, last = stats['first_sent_seq'], stats['last_sent_seq']
@@ -133,7 +120,7 @@ def test_injected_faults_show_in_the_diagnostics_counters(graph, boards,  # noqa
         '--corrupt-byte-rate', '0.0005', '--garbage-burst-rate', '4',
         '--garbage-burst-bytes', '48')
     collector = graph.collector()
-    driver = driver_on(graph, collector, path, tmp_path, diagnostics_period_s=0.25)
+    driver = driver_on(graph, collector, path, tmp_path / 'port', diagnostics_period_s=0.25)
     stats = finish(process, stats_path)
     values = settle(driver, collector)
     seqs = received_seqs(collector, sent_frames(sent_log))
@@ -162,7 +149,7 @@ def test_stuck_and_flagged_sensors_are_withheld(graph, boards, tmp_path):  # noq
         tmp_path, '--duration', '3', '--stuck-sensor', 'PL2', '--stuck-at-s', '1',
         '--invalid-sensor', 'PR3')
     collector = graph.collector()
-    driver = driver_on(graph, collector, path, tmp_path, diagnostics_period_s=0.25,
+    driver = driver_on(graph, collector, path, tmp_path / 'port', diagnostics_period_s=0.25,
                        stuck_frames=10)
     finish(process, stats_path)
     settle(driver, collector, arrays=False)
