@@ -87,8 +87,10 @@ def test_serves_subscriptions_timers_services_and_parameters(served):
     assert wait_for(lambda: len(received) == 50)
     assert received == list(range(50))
     assert wait_for(lambda: len(ticks) >= 10)
-    # A 50 Hz timer: ticks are periods apart, not every wake-up.
-    assert min(later - earlier for earlier, later in zip(ticks, ticks[1:])) > 0.01
+    # A 50 Hz timer ticks once a period, not on every wake-up; a late tick is caught up
+    # on the timer's phase, so the count over the span is the measure, not the gaps.
+    span_s = ticks[-1] - ticks[0]
+    assert len(ticks) - 1 <= span_s / 0.02 + 1
     assert served.call(Trigger, '/direct/trigger', Trigger.Request()).message == '50 received'
     answer = served.call(GetParameters, '/direct/served/get_parameters',
                          GetParameters.Request(names=['answer']))
@@ -131,7 +133,9 @@ def test_serves_entities_created_and_destroyed_while_spinning(served):
         message.data), 10)
     publisher = served.caller.create_publisher(Int32, 'late', 10)
     assert wait_for(lambda: publisher.get_subscription_count() == 1)
-    assert wait_for(lambda: publisher.publish(Int32(data=7)) or received == [7], 10)
+    # Matched and reliable: one message is enough, and exactly one arrives.
+    publisher.publish(Int32(data=7))
+    assert wait_for(lambda: received == [7])
     assert served.errors == []
 
 

@@ -48,7 +48,9 @@ def test_default_qos_and_sensor_data_subscribers_both_receive_frames(graph):
     # What the driver offers, as the graph sees it: the system default resolves to reliable.
     offered = node.get_publishers_info_by_topic(f'{graph.namespace}/pressure/p0')
     assert [info.qos_profile.reliability for info in offered] == [ReliabilityPolicy.RELIABLE]
-    time.sleep(0.3)
+    # The driver publishes a topic once its matched events have run, both subscribers'.
+    assert wait_for(lambda: driver._pressure_publishers[0].subscriptions == 2
+                    and driver._imu_publisher.subscriptions == 2)
     for seq in range(FRAMES):
         os.write(master, encode(sample_frame(seq)))
         time.sleep(0.02)

@@ -46,8 +46,9 @@ class HandBoard:
 
 def test_no_frames_estimates_and_diagnostics_are_stamped_in_sim_time(graph, small_bundle):
     # A replayed bag holds the per-sensor topics.
-    node = start_estimator(graph, small_bundle, use_sim_time=True, max_gap_s=0.2,
-                           input_topics='sensors')
+    # The default max_gap_s (0.5 s): a shorter one could find the stream lost while the
+    # frames still come, on a host that stalls the publisher for a moment.
+    node = start_estimator(graph, small_bundle, use_sim_time=True, input_topics='sensors')
     collector = EstimateCollector(side_node(graph, 'collector'))
     board = HandBoard(side_node(graph, 'board'))
     assert wait_for(board.matched)

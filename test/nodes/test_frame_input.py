@@ -24,10 +24,10 @@ import numpy as np
 import pytest
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2, PointField
-from support.driver_io import frames_with_faults, open_pty
+from support.driver_io import frames_with_faults, open_pty, published_counts_with_faults
 from support.estimator_data import RATE_HZ, simulate, TARE_SAMPLES
-from support.ros_graph import (connected, EstimateCollector, side_node, start_estimator,
-                               SUBSCRIBER_QOS, wait_for)
+from support.ros_graph import (connected, EstimateCollector, outputs_matched, side_node,
+                               start_estimator, SUBSCRIBER_QOS, wait_for)
 
 YAW = 0.35
 
@@ -49,8 +49,11 @@ def test_the_driver_publishes_each_frame_whole_with_the_per_sensor_stamp_and_val
     for frame in frames:
         os.write(master, encode(frame))
         time.sleep(0.02)
-    assert wait_for(lambda: len(frames_received) >= 39 and len(collector.imu) >= 38)
-    time.sleep(0.3)
+    # Every frame whole, and every reading the driver publishes on its own topic.
+    expected = published_counts_with_faults(collector.pressure)
+    assert wait_for(lambda: len(frames_received) == len(frames)
+                    and collector.counts() == expected), (len(frames_received),
+                                                          collector.counts())
     os.close(master)
     assert frames_received[0].header.frame_id == 'll/array'
     by_stamp = {stamp_ns(message.header): message for message in frames_received}
@@ -63,7 +66,7 @@ def test_the_driver_publishes_each_frame_whole_with_the_per_sensor_stamp_and_val
         decoded = decode_frame(message)
         assert decoded.stamp_ns == stamp
         for k, published in enumerate(pressure_by_stamp):
-            if stamp in published:  # the reliable per-sensor topic has every valid one
+            if stamp in published:  # its topic carries every valid reading
                 assert decoded.pressure_pa[k] == published[stamp]
             else:
                 assert math.isnan(decoded.pressure_pa[k])
@@ -163,9 +166,18 @@ def estimator_with_a_frame_publisher(graph, small_bundle):
     collector = EstimateCollector(side_node(graph, 'collector'))
     board = side_node(graph, 'board')
     publisher = board.create_publisher(PointCloud2, FRAME_TOPIC, qos_profile_sensor_data)
-    assert wait_for(lambda: publisher.get_subscription_count() > 0)
-    time.sleep(0.3)
+    assert wait_for(lambda: publisher.get_subscription_count() > 0 and outputs_matched(node))
     return node, collector, board, publisher
+
+
+def frame_estimates(node, collector):
+    """Return the relative_estimates received for frames: not the stream-lost ones."""
+    def for_a_frame(message):
+        record = decode_relative_estimates(message)
+        return not all(record[state][2] & EstimateFlag.NO_FRAMES.value
+                       for state in node.estimator.states)
+
+    return [message for message in collector.estimates if for_a_frame(message)]
 
 
 def test_a_malformed_frame_message_is_counted_and_ignored(graph, small_bundle):
@@ -188,7 +200,7 @@ def test_a_malformed_frame_message_is_counted_and_ignored(graph, small_bundle):
         time.sleep(0.02)
     # Nine good frames, one estimate each; the two bad messages changed nothing.
     assert wait_for(lambda: node.bad_frame_messages == 2 and node.sync.counts.complete == 9
-                    and len(collector.estimates) == 9)
+                    and len(frame_estimates(node, collector)) == 9)
     assert wait_for(lambda: collector.estimator_values().get('bad_frame_messages') == '2')
     assert collector.estimator_values()['input_topics'] == 'frame'
 
@@ -213,8 +225,9 @@ def test_an_update_that_raises_costs_its_frame_and_is_counted_and_reported(graph
                                            [True] * 9, (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), True))
         time.sleep(0.02)
     # Eleven estimates: the failed frame published nothing, the ones after it went on.
-    assert wait_for(lambda: len(calls) == 12 and len(collector.estimates) == 11)
-    assert calls[5] not in {stamp_ns(message.header) for message in collector.estimates}
+    assert wait_for(lambda: len(calls) == 12 and len(frame_estimates(node, collector)) == 11)
+    estimated = {stamp_ns(message.header) for message in frame_estimates(node, collector)}
+    assert calls[5] not in estimated
     assert node.update_errors == 1
     assert wait_for(lambda: collector.estimator_values().get('update_errors') == '1')
     reports = [status for array in collector.diagnostics for status in array.status
@@ -233,8 +246,8 @@ def test_frames_at_another_rate_than_the_bundles_are_flagged_and_reported(graph,
                                            [101325.0 + k for k in range(9)], [True] * 9,
                                            (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), True))
         time.sleep(0.02)  # the wall clock's pace does not matter, the stamps' does
-    assert wait_for(lambda: len(collector.estimates) == 60)
-    last = decode_relative_estimates(collector.estimates[-1])
+    assert wait_for(lambda: len(frame_estimates(node, collector)) == 60)
+    last = decode_relative_estimates(frame_estimates(node, collector)[-1])
     assert all(last[state][2] & EstimateFlag.WRONG_RATE.value for state in node.estimator.states)
     assert wait_for(lambda: float(collector.estimator_values().get('sample_rate_hz', 'nan'))
                     == pytest.approx(100.0))

@@ -14,7 +14,8 @@ from lateral_line_estimator.nodes.serial_driver import PARAMETERS
 import pytest
 import rclpy
 import rclpy.time
-from support.driver_io import frames_with_faults, open_pty, sample_frame
+from support.driver_io import (frames_with_faults, open_pty,
+                               published_counts_with_faults, sample_frame)
 from support.ros_graph import connected, wait_for
 import yaml
 
@@ -29,9 +30,8 @@ def test_publishes_every_frame_with_one_stamp_and_withholds_invalid_readings(gra
     for frame in frames:
         os.write(master, encode(frame))
         time.sleep(0.02)
-    assert wait_for(lambda: len(collector.pressure['p0']) >= 39
-                    and len(collector.imu) >= 39)
-    time.sleep(0.3)
+    expected = published_counts_with_faults(collector.pressure)
+    assert wait_for(lambda: collector.counts() == expected), collector.counts()
     p0 = collector.pressure['p0']
     assert [m.fluid_pressure for m in p0] == [
         float(f.pressure_pa[0]) for f in frames if f.seq != 20]

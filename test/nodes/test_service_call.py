@@ -34,8 +34,12 @@ def test_a_served_request_gets_its_answer(graph, caller):
     received = []
     counting_service(side_node(graph, 'server'), received)
     executor, node = caller
-    response = call(executor, node.create_client(Trigger, 'counted'), Trigger.Request(),
-                    timeout_s=10.0)
+    client = node.create_client(Trigger, 'counted')
+    # The first call may be sent again if the server had not matched the client's
+    # response reader yet (what call's resend is for); once answered, both sides are.
+    assert call(executor, client, Trigger.Request(), timeout_s=10.0).success
+    received.clear()
+    response = call(executor, client, Trigger.Request(), timeout_s=10.0)
     assert response.success and response.message == 'request 1' and len(received) == 1
 
 
@@ -47,9 +51,12 @@ def test_an_unanswered_request_is_sent_again_until_the_timeout(graph, caller):
     received = []
     counting_service(server, received)
     executor, node = caller
+    client = node.create_client(Trigger, 'counted')
     try:
-        assert call(executor, node.create_client(Trigger, 'counted'), Trigger.Request(),
-                    timeout_s=1.5, resend_after_s=0.5) is None
+        # Discovered first, so that the 1.5 s are all spent sending.
+        assert client.wait_for_service(timeout_sec=30.0)
+        assert call(executor, client, Trigger.Request(), timeout_s=1.5,
+                    resend_after_s=0.5) is None
         # Once the server spins, it finds every request the client sent.
         served = SingleThreadedExecutor(context=context)
         served.add_node(server)

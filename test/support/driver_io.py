@@ -33,3 +33,15 @@ def frames_with_faults():
     frames[20] = frames[20]._replace(pressure_pa=(130001, *frames[20].pressure_pa[1:]))
     frames[30] = sample_frame(30, status=1 << 9)
     return frames
+
+
+def published_counts_with_faults(leaves):
+    """
+    Return what the driver publishes of :func:`frames_with_faults`: messages per topic.
+
+    ``leaves`` names the pressure topics; the keys are theirs, ``'imu'`` and
+    ``'array'`` (the pressure array goes out only for frames with all nine valid).
+    """
+    withheld = {'p0': 1, 'pl3': 1}
+    counts = {leaf: 40 - withheld.get(leaf, 0) for leaf in leaves}
+    return {**counts, 'imu': 39, 'array': 38}

@@ -71,11 +71,17 @@ class Followers:
             assert time.monotonic() < deadline, 'boards did not start'
             time.sleep(0.005)
 
-    def run_for(self, seconds):
-        """Let the boards run for ``seconds`` of wall time, watching the children."""
+    def run_for(self, seconds, until=None, timeout_s=STARTUP_TIMEOUT_S):
+        """
+        Let the boards run for ``seconds`` of wall time, watching the children.
+
+        With ``until``, they run on until it returns True, at most ``timeout_s`` more:
+        for what depends on a process that starts at its own pace.
+        """
         deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline or (until is not None and not until()):
             self.check_alive()
+            assert time.monotonic() < deadline + timeout_s, f'{until} did not come true'
             time.sleep(0.1)
 
     def series(self, name, state):

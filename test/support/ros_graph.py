@@ -61,6 +61,11 @@ class Collector:
         """Return True once every data subscription sees a publisher."""
         return all(sub.get_publisher_count() > 0 for sub in self.subscriptions)
 
+    def counts(self):
+        """Return how many messages came on each data topic: pressure leaves, imu, array."""
+        return {**{leaf: len(messages) for leaf, messages in self.pressure.items()},
+                'imu': len(self.imu), 'array': len(self.arrays)}
+
     def link_values(self):
         """Return the latest 'serial link' diagnostic values, or {}."""
         for array in reversed(self.diagnostics):

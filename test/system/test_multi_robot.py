@@ -26,6 +26,11 @@ def documented_subscriber():
     return blocks[0]
 
 
+def printed_yaw_deg(log_text):
+    """Return the yaw values (deg) the documented listener printed, in order."""
+    return [float(value) for value in re.findall(r'^yaw ([+-][0-9.]+) deg', log_text, re.M)]
+
+
 def test_two_followers_in_two_namespaces_keep_their_estimates_apart(tmp_path, small_bundle):
     followers = Followers(tmp_path, small_bundle, ('follower1', 'follower2'))
     example = tmp_path / 'yaw_listener.py'
@@ -39,7 +44,9 @@ def test_two_followers_in_two_namespaces_keep_their_estimates_apart(tmp_path, sm
             'yaw_listener', [sys.executable, example, '--ros-args', '-r',
                              f"__ns:={followers.namespaces['follower1']}"],
             ros_environment(os.environ['ROS_DOMAIN_ID']), tmp_path / 'yaw_listener.log')
-        followers.run_for(LEAD_IN_S + 6.0)
+        # Until it has printed well over 2 s: its start and discovery take their time.
+        followers.run_for(LEAD_IN_S + 6.0,
+                          until=lambda: len(printed_yaw_deg(listener.log_text())) > 150)
     finally:
         if listener is not None:
             assert listener.stop() == 0, listener.log_text()
@@ -59,9 +66,8 @@ def test_two_followers_in_two_namespaces_keep_their_estimates_apart(tmp_path, sm
         assert abs(np.nanmedian(alpha) - yaw) < 0.12, (name, np.nanmedian(alpha))
         assert np.all(np.sign(alpha[np.isfinite(alpha)]) == np.sign(yaw)), name
     # The documented listener printed follower1's yaw (about +20 deg), never follower2's.
-    printed = [float(value) for value in
-               re.findall(r'^yaw ([+-][0-9.]+) deg', listener.log_text(), re.M)]
-    assert len(printed) > 100, listener.log_text()[-2000:]
+    printed = printed_yaw_deg(listener.log_text())
+    assert len(printed) > 150, listener.log_text()[-2000:]
     # Its first lines come from the warm-up after the tare, when yaw is still near 0 and may
     # print -0.1; its last 100 lines (the run's last 2 s at 50 Hz) are all past flow_s.
     steady_printed = printed[-100:]
