@@ -113,6 +113,14 @@ def test_bags_without_truth_at_another_rate_or_without_still_water_are_refused(s
         bag_rows(flowing, PRETREATMENT)
 
 
+def train(data, out, protocol, state):
+    """Run ``lateral-line train`` on ``data`` for one state, small and quick; its exit code."""
+    return cli.main(['train', '--data', str(data), '--out', str(out), '--protocol', protocol,
+                     '--states', state, '--sensors', 'all', '--features', 'window',
+                     '--window-s', '0.5', '--n-estimators', '5', '--cv-splits', '2',
+                     '--n-jobs', '1'])
+
+
 def test_the_dataset_command_writes_what_train_reads(session, tmp_path, capsys):
     out = tmp_path / 'data'
     assert cli.main(['dataset', '--bag', str(session), '--bag', str(session), '--out',
@@ -126,10 +134,7 @@ def test_the_dataset_command_writes_what_train_reads(session, tmp_path, capsys):
     assert metadata['simulated'] is True and metadata['tare_samples'] == 50
     assert metadata['experiments']['joint']['rows'] == len(dataset.sample)
     models = tmp_path / 'models'
-    assert cli.main(['train', '--data', str(out), '--out', str(models), '--protocol', 'joint',
-                     '--states', 'alpha', '--sensors', 'all', '--features', 'window',
-                     '--window-s', '0.5', '--n-estimators', '5', '--cv-splits', '2',
-                     '--n-jobs', '1']) == 0
+    assert train(out, models, 'joint', 'alpha') == 0
     assert (models / 'manifest.json').exists()
     capsys.readouterr()
     assert cli.main(['dataset', '--bag', str(session), '--out', str(out)]) == 1
@@ -201,13 +206,8 @@ def test_study_sessions_become_the_files_that_fidelity_and_train_read(session, t
     # The grouped cross-validation holds out recordings per value: the yaw sweep, recorded
     # twice, has two of each; the amplitude sweep, once, is refused.
     models = tmp_path / 'models'
-    assert cli.main(['train', '--data', str(out), '--out', str(models), '--protocol', 'study',
-                     '--states', 'alpha', '--sensors', 'all', '--features', 'window',
-                     '--window-s', '0.5', '--n-estimators', '5', '--cv-splits', '2',
-                     '--n-jobs', '1']) == 0
+    assert train(out, models, 'study', 'alpha') == 0
     assert (models / 'manifest.json').exists()
     capsys.readouterr()
-    assert cli.main(['train', '--data', str(out), '--out', str(tmp_path / 'refused'),
-                     '--protocol', 'study', '--states', 'A', '--sensors', 'all',
-                     '--features', 'window', '--n-estimators', '5', '--n-jobs', '1']) == 1
+    assert train(out, tmp_path / 'refused', 'study', 'A') == 1
     assert 'at least two recordings per value' in capsys.readouterr().err
