@@ -13,16 +13,13 @@ import sys
 import time
 import uuid
 
-from builtin_interfaces.msg import Time
-from lateral_line_estimator.layout import SENSOR_TOPICS
 from lateral_line_estimator.nodes.parameters import declare_parameters, NodeParameter
 import pytest
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import FluidPressure, Imu
-from support.ros_graph import EstimateCollector, side_node, start_estimator, wait_for
+from support.ros_graph import (EstimateCollector, HandBoard, side_node, start_estimator,
+                               wait_for)
 
 NODE_MODULES = {'estimator': 'lateral_line_estimator.nodes.estimator_node',
                 'serial_driver': 'lateral_line_estimator.nodes.serial_driver',
@@ -75,23 +72,11 @@ def test_declared_parameters_carry_ranges_and_read_only_flags(graph, small_bundl
 
 def publish_frames(node, count, start_ns):
     """Publish ``count`` hand-made frames (nine pressures + IMU) 20 ms apart."""
-    pressure = [node.create_publisher(FluidPressure, f'pressure/{leaf}',
-                                      qos_profile_sensor_data) for leaf in SENSOR_TOPICS]
-    imu_publisher = node.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
-    assert wait_for(lambda: all(p.get_subscription_count() > 0
-                                for p in (*pressure, imu_publisher)))
+    board = HandBoard(node)
+    assert wait_for(board.matched)
     time.sleep(0.3)
     for i in range(count):
-        stamp_ns = start_ns + i * 20_000_000
-        stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
-        for k, publisher in enumerate(pressure):
-            message = FluidPressure(fluid_pressure=101325.0 + k)
-            message.header.stamp = stamp
-            publisher.publish(message)
-        imu = Imu()
-        imu.header.stamp = stamp
-        imu.linear_acceleration.z = 9.81
-        imu_publisher.publish(imu)
+        board.tick(start_ns + i * 20_000_000)
         time.sleep(0.02)
 
 

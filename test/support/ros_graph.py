@@ -4,6 +4,7 @@ import threading
 import time
 import uuid
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from lateral_line_estimator.layout import SENSOR_TOPICS
@@ -13,8 +14,9 @@ from lateral_line_estimator.nodes.serial_driver import SerialDriverNode
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 import rclpy.time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, Imu, PointCloud2
 from std_msgs.msg import Float64MultiArray
 
@@ -133,6 +135,38 @@ class RosGraph:
             self.executor.remove_node(node)
             node.destroy_node()
         rclpy.shutdown(context=self.context)
+
+
+class HandBoard:
+    """Publishes hand-made frames (nine pressures + IMU) on the per-sensor topics."""
+
+    def __init__(self, node, clock=False):
+        # With ``clock``, /clock too, each frame's stamp: a replayed bag's time.
+        self.clock = node.create_publisher(Clock, '/clock', QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE)) if clock else None
+        self.pressure = [node.create_publisher(FluidPressure, f'pressure/{leaf}',
+                                               qos_profile_sensor_data)
+                         for leaf in SENSOR_TOPICS]
+        self.imu = node.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
+
+    def matched(self):
+        return all(p.get_subscription_count() > 0 for p in (*self.pressure, self.imu))
+
+    def tick(self, stamp_ns, frame=True):
+        """Publish /clock at ``stamp_ns`` (if asked for) and, with ``frame``, one frame."""
+        stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+        if self.clock is not None:
+            self.clock.publish(Clock(clock=stamp))
+        if not frame:
+            return
+        for k, publisher in enumerate(self.pressure):
+            message = FluidPressure(fluid_pressure=101325.0 + k)
+            message.header.stamp = stamp
+            publisher.publish(message)
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.linear_acceleration.z = 9.81
+        self.imu.publish(imu)
 
 
 def wait_for(condition, timeout_s=10.0):
