@@ -89,9 +89,7 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
         raise ValueError(f'{bag_path}: frames come at '
                          f'{pretreatment.rate_hz / np.median(periods):.1f} Hz, the '
                          f'pretreatment is at {pretreatment.rate_hz:g} Hz')
-    missing = np.full(len(STATES), np.nan)
-    truth = np.array([frames.truth.get(int(stamp), missing) for stamp in stamps])
-    flow = np.array([frames.flow_on.get(int(stamp), False) for stamp in stamps], dtype=bool)
+    truth, flow = frames.truth_at(stamps)
     if flow[:tare].any():
         raise ValueError(f'{bag_path}: the flow is on during the first {tare} frames, which '
                          'the tare averages: record a still-water lead-in first')

@@ -12,8 +12,10 @@ a bag recorded on the robot may hold either or both. ``lateral-line evaluate
 --bag`` takes the node's parameters from the ``/**/estimator`` section of
 config/params.yaml, the file the launch file gives the node.
 
-Ground truth (``ground_truth/relative_states``, ``ground_truth/flow_on``; optional)
-belongs to the frame whose stamp equals its log time. Metrics leave out, and count:
+Ground truth (``ground_truth/relative_states``, ``ground_truth/flow_on``; optional) has
+no header: each frame gets the last message of each logged at or before its stamp
+(:meth:`BagFrames.truth_at`), so a rig may publish on every change, at any rate, and
+``ros2 bag record`` may log it at its receive time. Metrics leave out, and count:
 the still-water lead-in (``flow_on`` false); the warm-up, i.e. frames whose estimate is
 taring, not tared or warming up, and the first frames after the flow starts whose
 smoothing, feature and aggregation windows still reach into still water; frames the
@@ -90,8 +92,9 @@ class BagFrames:
     :class:`FrameSynchronizer` with their log time as the receive clock. Iterating
     yields :class:`~lateral_line_estimator.estimation.frame_sync.SensorFrame` objects;
     meanwhile ``truth`` {log ns: states (7,)} and ``flow_on`` {log ns: bool} collect the
-    ground truth, ``bad_frame_messages`` counts frame-topic messages that were no frame
-    record, and ``sync`` holds the synchroniser (its counts).
+    ground truth (:meth:`truth_at` aligns it with the frames), ``bad_frame_messages``
+    counts frame-topic messages that were no frame record, and ``sync`` holds the
+    synchroniser (its counts).
     """
 
     def __init__(self, bag, settings=DEFAULTS):
@@ -124,6 +127,30 @@ class BagFrames:
                 self.flow_on[log_ns] = message[2]
         yield from sync.poll(math.inf)
 
+    def truth_at(self, stamps_ns):
+        """
+        Return ``(truth (n, 7), flow_on (n,))`` held at each of ``stamps_ns`` (n,).
+
+        Each stamp gets the last message of each topic logged at or before it: the rig's
+        set points hold until it says otherwise. Before a topic's first message, truth is
+        NaN and ``flow_on`` False. Read the bag (iterate) first.
+        """
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        truth = _held(self.truth, stamps_ns, np.full(len(STATES), np.nan))
+        return truth.reshape(len(stamps_ns), len(STATES)), _held(self.flow_on, stamps_ns, False)
+
+
+def _held(messages, stamps_ns, before_first):
+    """Return, per stamp, the value of ``messages`` {log ns: value} last logged at or before it."""
+    if not messages:
+        return np.array([before_first] * len(stamps_ns))
+    times = np.array(sorted(messages), dtype=np.int64)
+    values = np.array([messages[time] for time in times.tolist()])
+    index = np.searchsorted(times, stamps_ns, side='right') - 1
+    held = values[np.maximum(index, 0)]
+    held[index < 0] = before_first
+    return held
+
 
 def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
     """
@@ -141,15 +168,9 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
             results.append(estimator.update(frame))
             experts.append([estimator.experts[state] or '' for state in estimator.states])
         resolved_namespace = bag.namespace
-    truth, flow_on = frames.truth, frames.flow_on
     stamps = np.array([result.stamp_ns for result in results], dtype=np.int64)
     chosen = estimator.states
-    truth_rows = flow_rows = None
-    if truth:
-        missing = np.full(len(STATES), np.nan)
-        truth_rows = np.array([truth.get(int(stamp), missing) for stamp in stamps])
-        truth_rows = truth_rows.reshape(len(stamps), len(STATES))
-        flow_rows = np.array([flow_on.get(int(stamp), False) for stamp in stamps], dtype=bool)
+    truth_rows, flow_rows = frames.truth_at(stamps) if frames.truth else (None, None)
     smoothing = estimator.settings.smoothing.window_samples(estimator.settings.rate_hz)
     return BagEstimates(
         bag=str(bag_path), namespace=resolved_namespace, stamp_ns=stamps,

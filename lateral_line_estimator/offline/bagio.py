@@ -9,7 +9,8 @@ and the driver's whole-frame ``lateral_line/frame`` (sensor_msgs/PointCloud2, on
 estimator's ``relative_states``: seven true states in ``layout.STATES`` order, SI, then
 seven standard deviations, 0 for truth) and ``ground_truth/flow_on`` (std_msgs/Bool,
 False during the still-water lead-in), both reliable. Float64MultiArray and Bool have no
-header: ground truth belongs to the sensor frame whose stamp equals its log time.
+header: a frame's ground truth is the last message logged at or before its stamp
+(``offline.bag_evaluation.BagFrames.truth_at``); ``record`` logs one at every frame's stamp.
 
 Bags are MCAP (zstd-compressed chunks) by default, SQLite3 on request. Reading accepts
 any rosbag2 bag, e.g. one ``ros2 bag record`` made on the robot: the namespace of the

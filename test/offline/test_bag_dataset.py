@@ -23,6 +23,7 @@ from lateral_line_estimator.offline.datasets import read_dataset
 from lateral_line_estimator.sim.schedule import Schedule
 import numpy as np
 import pytest
+from support.bag_data import as_a_rig_records_it
 
 RATE_HZ = 50.0
 #: A short tare (1 s) keeps the sessions short; the lead-in covers it.
@@ -90,6 +91,24 @@ def test_lost_frames_start_a_new_recording_after_another_warm_up(session, tmp_pa
     before_gap = lost[0] - (round((LEAD_IN_S + STEP_S) * RATE_HZ) + warmup)
     assert len(rows.sample) == len(whole.sample) - (lost[-1] + 1 + warmup - lost[0])
     assert list(rows.sample[rows.recording == 1]) == list(range(before_gap))
+
+
+def test_truth_sent_on_change_and_logged_on_receipt_labels_the_same_rows(session,
+                                                                         tmp_path):
+    """A real rig's bag: set points published when they change, logged as they arrive."""
+    received = tmp_path / 'received'
+    as_a_rig_records_it(session, received)
+    with BagReader(received) as bag:
+        frames = BagFrames(bag)
+        stamps = [frame.stamp_ns for frame in frames]
+        # Before its first message a topic says nothing: no truth, no flow.
+        early = frames.truth_at([stamps[0] - 10_000_000])
+        assert np.isnan(early[0]).all() and not early[1].any()
+    whole, rows = bag_rows(session, PRETREATMENT, WARMUP_S), bag_rows(received, PRETREATMENT,
+                                                                      WARMUP_S)
+    assert rows.frames == whole.frames
+    for name in ('values', 'recording', 'sample', 'hpv'):
+        np.testing.assert_array_equal(getattr(rows, name), getattr(whole, name))
 
 
 def test_bags_without_truth_at_another_rate_or_without_still_water_are_refused(session,

@@ -25,8 +25,8 @@ from lateral_line_estimator.sim import FlumeSimulator
 from lateral_line_estimator.sim.schedule import Schedule
 import numpy as np
 import pytest
-from support.bag_data import (DEG, LEAD_IN_FRAMES, PROTOCOL, RATE_HZ, SPECS, SWEEP, SWEEP_FRAMES,
-                              SWEEP_SEED, SWEEP_VALUES)
+from support.bag_data import (as_a_rig_records_it, DEG, LEAD_IN_FRAMES, PROTOCOL, RATE_HZ,
+                              SPECS, SWEEP, SWEEP_FRAMES, SWEEP_SEED, SWEEP_VALUES)
 
 
 def copy_bag(source, target, keep, namespace=''):
@@ -107,6 +107,18 @@ def test_metrics_leave_out_the_lead_in_and_the_warm_up_and_count_them(estimates)
     out_of_range = (estimates.flags['A'] & EstimateFlag.OUT_OF_RANGE.value) != 0
     assert 0 < metrics['A']['excluded']['flagged'] <= (out_of_range & estimates.flow_on).sum()
     assert ((estimates.flags['A'] & EstimateFlag.WARMING_UP.value) != 0).sum() > 0
+
+
+def test_truth_sent_on_change_and_logged_on_receipt_gives_the_same_metrics(
+        tmp_path, bundle, bag, estimates):
+    """A real rig's bag: each frame gets the last set point logged at or before its stamp."""
+    received = tmp_path / 'received'
+    as_a_rig_records_it(bag, received)
+    again = estimate_bag(bundle, received)
+    np.testing.assert_array_equal(again.truth, estimates.truth)
+    np.testing.assert_array_equal(again.flow_on, estimates.flow_on)
+    # As JSON, whose NaN (an undefined R^2) equals itself.
+    assert json.dumps(bag_metrics(again)) == json.dumps(bag_metrics(estimates))
 
 
 def test_evaluate_command_prints_json_and_writes_csv_metrics_and_plots(

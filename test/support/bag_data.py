@@ -10,11 +10,15 @@ from pathlib import Path
 
 from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.offline.bag_recording import record_bag, RecordSettings
+from lateral_line_estimator.offline.bagio import (BagReader, BagWriter, FLOW_ON_TOPIC,
+                                                  GROUND_TRUTH_TOPIC, RECORDED_TOPICS,
+                                                  TYPESTORE)
 from lateral_line_estimator.offline.bundle_writer import write_bundle
 from lateral_line_estimator.offline.datasets import Dataset
 from lateral_line_estimator.offline.training import ForestSettings, train_state_model
 from lateral_line_estimator.sim.schedule import Schedule
 from lateral_line_estimator.sim.study import experiment_jobs, simulate_table, StudyProtocol
+import numpy as np
 
 
 DEG = math.pi / 180.0
@@ -53,3 +57,29 @@ def record_sweep_bag(path):
     """Record the short yaw sweep into the bag ``path``; return ``path``."""
     record_bag(path, SWEEP, RecordSettings(seed=SWEEP_SEED))
     return path
+
+
+def as_a_rig_records_it(source, target, sensor_delay_ns=2_000_000, truth_lead_ns=3_000_000):
+    """
+    Copy bag ``source`` to ``target`` as ``ros2 bag record`` logs a real rig's session.
+
+    The sensor messages are logged ``sensor_delay_ns`` after their stamp (on their way);
+    the ground truth, which ``record`` logs at every frame's stamp, is kept only where it
+    changes, logged ``truth_lead_ns`` before that frame (the rig announces a step as it
+    commands it).
+    """
+    last = {}
+    with BagReader(source) as bag, BagWriter(target) as out:
+        added = set()
+        for name, msgtype, log_ns, data in bag.raw_messages():
+            topic, message = bag.relative(name), TYPESTORE.deserialize_cdr(data, msgtype)
+            if topic not in added:
+                out.add_topic(topic, msgtype, RECORDED_TOPICS[topic][1])
+                added.add(topic)
+            if topic not in (GROUND_TRUTH_TOPIC, FLOW_ON_TOPIC):
+                out.write(topic, log_ns + sensor_delay_ns, message)
+                continue
+            value = np.asarray(message.data).tolist()
+            if last.get(topic) != value:
+                out.write(topic, log_ns - truth_lead_ns, message)
+                last[topic] = value
