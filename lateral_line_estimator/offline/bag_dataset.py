@@ -80,6 +80,9 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
     if not frames.truth:
         raise ValueError(f'{bag_path}: no ground truth (ground_truth/relative_states): a '
                          'dataset needs the true states of every frame (docs/bags.md)')
+    if not frames.flow_on:
+        raise ValueError(f'{bag_path}: no ground_truth/flow_on: a dataset needs to know when '
+                         'the flow runs, to tare in still water and keep the flow-on frames')
     tare = pretreatment.tare_samples
     if len(read) <= tare:
         raise ValueError(f"{bag_path}: {len(read)} frames, not more than the tare's {tare}")

@@ -17,8 +17,8 @@ from lateral_line_estimator.offline.bag_dataset import (bag_rows, BagRows, join_
                                                         swept_state)
 from lateral_line_estimator.offline.bag_evaluation import BagFrames
 from lateral_line_estimator.offline.bag_recording import record_bag, RecordSettings
-from lateral_line_estimator.offline.bagio import (BagReader, BagWriter, recorded_topics,
-                                                  TYPESTORE)
+from lateral_line_estimator.offline.bagio import (BagReader, BagWriter, GROUND_TRUTH_TOPIC,
+                                                  recorded_topics, TYPESTORE)
 from lateral_line_estimator.offline.datasets import read_dataset
 from lateral_line_estimator.sim.schedule import Schedule
 import numpy as np
@@ -111,14 +111,20 @@ def test_truth_sent_on_change_and_logged_on_receipt_labels_the_same_rows(session
         np.testing.assert_array_equal(getattr(rows, name), getattr(whole, name))
 
 
-def test_bags_without_truth_at_another_rate_or_without_still_water_are_refused(session,
-                                                                               tmp_path):
-    no_truth = tmp_path / 'no_truth'
-    with BagReader(session) as bag, BagWriter(no_truth) as out:
-        out.add_topic(FRAME_TOPIC, *recorded_topics(('frame',))[FRAME_TOPIC])
-        for name, msgtype, log_ns, data in bag.raw_messages():
-            if bag.relative(name) == FRAME_TOPIC:
-                out.write(FRAME_TOPIC, log_ns, TYPESTORE.deserialize_cdr(data, msgtype))
+def test_bags_without_truth_or_flow_at_another_rate_or_without_still_water_are_refused(
+        session, tmp_path):
+    def keeping(name, *topics):
+        with BagReader(session) as bag, BagWriter(tmp_path / name) as out:
+            for topic in topics:
+                out.add_topic(topic, *recorded_topics(('frame',))[topic])
+            for absolute, msgtype, log_ns, data in bag.raw_messages():
+                if bag.relative(absolute) in topics:
+                    out.write(bag.relative(absolute), log_ns,
+                              TYPESTORE.deserialize_cdr(data, msgtype))
+        return tmp_path / name
+
+    no_truth = keeping('no_truth', FRAME_TOPIC)
+    no_flow = keeping('no_flow', FRAME_TOPIC, GROUND_TRUTH_TOPIC)
     fast, flowing = tmp_path / 'fast', tmp_path / 'flowing'
     record_bag(fast, Schedule.steady(NOMINAL, 2.0, lead_in_s=1.2),
                RecordSettings(rate_hz=2 * RATE_HZ, input_topics=('frame',)))
@@ -126,6 +132,8 @@ def test_bags_without_truth_at_another_rate_or_without_still_water_are_refused(s
                RecordSettings(input_topics=('frame',)))
     with pytest.raises(ValueError, match='no ground truth'):
         bag_rows(no_truth, PRETREATMENT)
+    with pytest.raises(ValueError, match='no ground_truth/flow_on'):
+        bag_rows(no_flow, PRETREATMENT)
     with pytest.raises(ValueError, match='frames come at 100.0 Hz, the pretreatment is at 50'):
         bag_rows(fast, PRETREATMENT)
     with pytest.raises(ValueError, match='the flow is on during the first 50 frames'):
