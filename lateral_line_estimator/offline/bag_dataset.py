@@ -69,8 +69,8 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
     ``pretreatment`` forms the HPVs (its ``rate_hz`` must be the bag's frame rate);
     ``warmup_s`` (s) is dropped after each start, change or gap (module docstring);
     ``namespace`` and ``input_topics`` choose the bag's topics as ``evaluate --bag``
-    does; recordings are numbered from 0. A bag without ground truth,
-    at another frame rate, or whose tare frames had the flow on raises ``ValueError``.
+    does; recordings are numbered from 0. A bag without ground truth or ``flow_on``, at
+    another frame rate, or whose tare frames had the flow on raises ``ValueError``.
     """
     if not warmup_s >= 0:
         raise ValueError(f'warmup_s must be >= 0, got {warmup_s}')
