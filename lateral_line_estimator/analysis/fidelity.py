@@ -14,6 +14,10 @@ flume recordings) and compares, per experiment:
 
 The summary gives the mean and minimum rho over the experiments, the median ratio
 over every (sensor, experiment) pair and whether each goal of :data:`GOALS` is met.
+C2 is the mean change between neighbouring values of the experiment, so its size
+depends on the values swept: the size goals (ratio, P0's C2) count only the experiments
+whose values are the study's grid (``layout.STATE_SPECS``), and the others are listed
+as ``off_grid``; rho, a comparison of ranks, counts every experiment.
 No ROS here: the functions take arrays, dicts and paths.
 """
 
@@ -23,7 +27,7 @@ import math
 from pathlib import Path
 
 from lateral_line_estimator.analysis.sensitivity import sensitivity
-from lateral_line_estimator.layout import SENSORS, STATES
+from lateral_line_estimator.layout import SENSORS, STATE_SPECS, STATES
 from lateral_line_estimator.offline.datasets import read_dataset
 import numpy as np
 from scipy.stats import spearmanr
@@ -63,11 +67,12 @@ def dataset_sensitivity(directory, experiments=STATES):
     """
     Return ``(table, missing)`` of the study CSVs in ``directory``.
 
-    ``table`` is ``{'C1': {exp: (9,)}, 'C2': {exp: (9,) Pa}}`` for every experiment of
-    ``experiments`` whose ``<exp>.csv`` exists; ``missing`` lists the others.
+    ``table`` is ``{'C1': {exp: (9,)}, 'C2': {exp: (9,) Pa}, 'levels': {exp: (p,)}}``
+    for every experiment of ``experiments`` whose ``<exp>.csv`` exists (``levels`` the
+    distinct values swept, SI, ascending); ``missing`` lists the others.
     """
     directory = Path(directory)
-    table = {'C1': {}, 'C2': {}}
+    table = {'C1': {}, 'C2': {}, 'levels': {}}
     missing = []
     for name in experiments:
         path = directory / f'{name}.csv'
@@ -76,6 +81,7 @@ def dataset_sensitivity(directory, experiments=STATES):
             continue
         dataset = read_dataset(path)
         result = sensitivity(dataset.hpv, dataset.values)
+        table['levels'][name] = np.unique(dataset.values)
         for criterion in ('C1', 'C2'):
             table[criterion][name] = np.array([result[criterion][s] for s in SENSORS])
     return table, missing
@@ -119,6 +125,13 @@ def compare_experiment(c1, c2, study_c1, study_c2):
     }
 
 
+def on_study_grid(name, levels):
+    """Return True when ``levels`` (SI, ascending) are experiment ``name``'s study grid."""
+    grid = np.asarray(STATE_SPECS[name].grid, dtype=float)
+    return bool(len(levels) == len(grid)
+                and np.allclose(levels, grid, rtol=0, atol=1e-6 * np.ptp(grid)))
+
+
 def _within(value, factor):
     return bool(np.isfinite(value) and value > 0 and 1.0 / factor <= value <= factor)
 
@@ -127,20 +140,23 @@ def summarise(experiments, goals=GOALS):
     """
     Return the summary of per-experiment comparisons (``compare_experiment`` results).
 
-    Mean and minimum rho over the experiments, the median C2 ratio over every
-    (sensor, experiment) pair, P0's C2 ratio per experiment, and per goal whether it is
-    met.
+    Mean and minimum rho over the experiments; the median C2 ratio over every
+    (sensor, experiment) pair and P0's C2 ratio per experiment, both over the
+    experiments on the study's grid (an entry's ``on_study_grid``, True when absent);
+    ``off_grid`` the others; and per goal whether it is met.
     """
     rhos = np.array([entry['rho'] for entry in experiments.values()])
-    ratios = np.array([value for entry in experiments.values()
-                       for value in entry['ratio'].values()])
+    sized = {name: entry for name, entry in experiments.items()
+             if entry.get('on_study_grid', True)}
+    ratios = np.array([value for entry in sized.values() for value in entry['ratio'].values()])
     p0 = {name: entry['p0_c2_pa']['data'] / entry['p0_c2_pa']['study']
-          for name, entry in experiments.items()}
+          for name, entry in sized.items()}
     mean_rho = float(np.nanmean(rhos)) if len(rhos) else math.nan
     min_rho = float(np.nanmin(rhos)) if len(rhos) else math.nan
     median_ratio = float(np.median(ratios)) if len(ratios) else math.nan
     return {
         'experiments': list(experiments),
+        'off_grid': [name for name in experiments if name not in sized],
         'mean_rho': mean_rho,
         'min_rho': min_rho,
         'median_ratio': median_ratio,
@@ -168,9 +184,13 @@ def fidelity(directory, study=None):
     table, missing = dataset_sensitivity(directory)
     if not table['C2']:
         raise ValueError(f'{directory}: no study experiment file ({", ".join(STATES)} .csv)')
-    experiments = {name: compare_experiment(table['C1'][name], table['C2'][name],
-                                            study['C1'][name], study['C2'][name])
-                   for name in table['C2']}
+    experiments = {}
+    for name, levels in table['levels'].items():
+        entry = compare_experiment(table['C1'][name], table['C2'][name], study['C1'][name],
+                                   study['C2'][name])
+        entry['levels'] = levels.tolist()
+        entry['on_study_grid'] = on_study_grid(name, levels)
+        experiments[name] = entry
     return {'data': str(directory), 'study_source': study.get('source', ''),
             'experiments': experiments, 'missing': missing,
             'summary': summarise(experiments)}
@@ -199,6 +219,13 @@ def format_table(report):
         f'{goals["median_ratio_factor"]}x: {"met" if met["median_ratio"] else "not met"}); '
         f'P0 C2 within {goals["p0_c2_factor"]}x in every experiment: '
         f'{"met" if met["p0_c2"] else "not met"}']
+    for name in summary['off_grid']:
+        spec, levels = STATE_SPECS[name], report['experiments'][name]['levels']
+        lines.append(
+            f"{name}: {len(levels)} values, not the study's grid of {len(spec.grid)} "
+            f'({spec.to_report(spec.grid[0]):g} to {spec.to_report(spec.grid[-1]):g} '
+            f'{spec.report_unit}): its C2 is the mean change between neighbouring values, '
+            'so the size goals leave it out; its rho still counts')
     if report['missing']:
         lines.append(f'skipped (no file): {", ".join(report["missing"])}')
     return '\n'.join(lines)

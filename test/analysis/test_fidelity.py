@@ -75,15 +75,40 @@ def test_dataset_sensitivity_reads_the_files_present(small_study):
     assert -1.0 <= report['summary']['mean_rho'] <= 1.0
 
 
+def test_an_experiment_off_the_study_grid_counts_for_rho_only(small_study, tmp_path, capsys):
+    """C2 is the mean step between neighbouring values: another grid, another size."""
+    off_grid = tmp_path / 'off_grid'
+    off_grid.mkdir()
+    lines = (small_study / 'd.csv').read_text().splitlines()
+    kept_values = sorted({float(line.split(',')[1]) for line in lines[1:]})[::2]
+    (off_grid / 'd.csv').write_text('\n'.join(
+        [lines[0]] + [line for line in lines[1:] if float(line.split(',')[1]) in kept_values])
+        + '\n')
+    (off_grid / 'gamma.csv').write_text((small_study / 'gamma.csv').read_text())
+    report = fidelity(off_grid)
+    assert report['experiments']['d']['on_study_grid'] is False
+    assert report['experiments']['d']['levels'] == pytest.approx(kept_values)
+    assert report['experiments']['gamma']['on_study_grid'] is True
+    summary = report['summary']
+    assert summary['off_grid'] == ['d'] and set(summary['p0_c2_ratio']) == {'gamma'}
+    assert summary['median_ratio'] == pytest.approx(
+        np.median(list(report['experiments']['gamma']['ratio'].values())))
+    assert summary['mean_rho'] == pytest.approx(np.mean(
+        [report['experiments'][name]['rho'] for name in ('d', 'gamma')]))
+    assert main(['fidelity', '--data', str(off_grid)]) == 0
+    assert "d: 4 values, not the study's grid of 7 (-45 to 45 mm)" in capsys.readouterr().out
+
+
 def test_cli_json_figures_and_empty_directory(small_study, tmp_path, capsys):
     out = tmp_path / 'report'
     assert main(['fidelity', '--data', str(small_study), '--json', '--out', str(out)]) == 0
     captured = capsys.readouterr()
     report = json.loads(captured.out)
     assert set(report) == {'data', 'study_source', 'experiments', 'missing', 'summary'}
-    assert set(report['summary']) >= {'mean_rho', 'min_rho', 'median_ratio', 'met'}
+    assert set(report['summary']) >= {'mean_rho', 'min_rho', 'median_ratio', 'met', 'off_grid'}
     assert set(report['experiments']['d']) >= {'rho', 'ratio', 'median_ratio', 'p0_c2_pa',
-                                               'p0_range_pa'}
+                                               'p0_range_pa', 'levels', 'on_study_grid'}
+    assert report['summary']['off_grid'] == []  # simulated on the study's grids
     assert 'skipped' in captured.err and 'alpha' in captured.err
     assert json.loads((out / 'fidelity.json').read_text()) == report
     assert (out / 'fidelity_d.png').stat().st_size > 1000

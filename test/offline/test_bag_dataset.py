@@ -230,6 +230,8 @@ def test_study_sessions_become_the_files_that_fidelity_and_train_read(session, t
     assert cli.main(['fidelity', '--data', str(out), '--json']) == 0
     report = json.loads(capsys.readouterr().out)
     assert set(report['experiments']) == {'alpha', 'A'}
+    # A few values, not the study's grids: only the ranks (rho) compare.
+    assert sorted(report['summary']['off_grid']) == ['A', 'alpha']
     # The grouped cross-validation holds out recordings per value: the yaw sweep, recorded
     # twice, has two of each; the amplitude sweep, once, is refused.
     models = tmp_path / 'models'
