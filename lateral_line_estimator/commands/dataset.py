@@ -70,16 +70,11 @@ def run(args):
     files = {}
     for bag in args.bag:
         rows = bag_rows(bag, pretreatment, args.warmup_s, args.namespace, args.input_topics)
-        if not rows.recordings:
-            print(f'{bag}: {rows.frames} frames, no flow-on frame after the warm-up')
-            continue
         experiment = (JOINT_EXPERIMENT if args.protocol == JOINT_EXPERIMENT
                       else swept_state(rows, bag))
         print(f'{bag}: {rows.frames} frames, {len(rows.sample)} rows in {rows.recordings} '
               f'recordings ({experiment})')
         files.setdefault(experiment, []).append(rows)
-    if not files:
-        raise ValueError('no row: no bag had flow-on frames after the warm-up')
     paths = {experiment: args.out / f'{experiment}.csv' for experiment in files}
     for path in paths.values():
         if path.exists():

@@ -70,7 +70,8 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
     ``warmup_s`` (s) is dropped after each start, change or gap (module docstring);
     ``namespace`` and ``input_topics`` choose the bag's topics as ``evaluate --bag``
     does; recordings are numbered from 0. A bag without ground truth or ``flow_on``, at
-    another frame rate, or whose tare frames had the flow on raises ``ValueError``.
+    another frame rate, whose tare frames had the flow on, or that gives no row at all
+    raises ``ValueError`` saying why.
     """
     if not warmup_s >= 0:
         raise ValueError(f'warmup_s must be >= 0, got {warmup_s}')
@@ -110,11 +111,30 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
     warmup = round(warmup_s * pretreatment.rate_hz)
     kept = flow & np.all(np.isfinite(truth), axis=1) & (since >= warmup) \
         & (np.arange(len(read)) >= tare)
+    if not kept.any():
+        raise ValueError(_why_no_row(bag_path, flow, changed, since, warmup_s,
+                                     pretreatment.rate_hz))
     # Recordings numbered in order among the stretches that keep rows.
     numbers = np.unique(stretch[kept], return_inverse=True)[1]
     return BagRows(values=truth[kept], recording=numbers,
                    sample=since[kept] - warmup, hpv=hpv[kept], imu=imu[kept],
                    frames=len(read))
+
+
+def _why_no_row(bag_path, flow, changed, since, warmup_s, rate_hz):
+    """Return the error of a bag that gives no row: what kept every frame out."""
+    if not flow.any():
+        return f'{bag_path}: no row: the flow is never on (ground_truth/flow_on)'
+    longest_s = (since[flow].max() + 1) / rate_hz
+    changes, flowing = int(np.count_nonzero(changed & flow[1:])), int(np.count_nonzero(flow))
+    text = (f'{bag_path}: no row: the longest stretch with the flow on, the true states '
+            f'held and no frame lost lasts {longest_s:.2f} s, not more than the warm-up '
+            f'({warmup_s:g} s, --warmup-s); the true states changed at {changes} of '
+            f'{flowing} flow-on frames')
+    if changes > 0.1 * flowing:
+        text += (": a measured (noisy) truth must be given as the rig's set points, "
+                 'held for each recording')
+    return text
 
 
 def join_rows(parts):

@@ -17,8 +17,9 @@ from lateral_line_estimator.offline.bag_dataset import (bag_rows, BagRows, join_
                                                         swept_state)
 from lateral_line_estimator.offline.bag_evaluation import BagFrames
 from lateral_line_estimator.offline.bag_recording import record_bag, RecordSettings
-from lateral_line_estimator.offline.bagio import (BagReader, BagWriter, GROUND_TRUTH_TOPIC,
-                                                  recorded_topics, TYPESTORE)
+from lateral_line_estimator.offline.bagio import (BagReader, BagWriter, FLOW_ON_TOPIC,
+                                                  GROUND_TRUTH_TOPIC, recorded_topics,
+                                                  TYPESTORE)
 from lateral_line_estimator.offline.datasets import read_dataset
 from lateral_line_estimator.sim.schedule import Schedule
 import numpy as np
@@ -113,18 +114,32 @@ def test_truth_sent_on_change_and_logged_on_receipt_labels_the_same_rows(session
 
 def test_bags_without_truth_or_flow_at_another_rate_or_without_still_water_are_refused(
         session, tmp_path):
-    def keeping(name, *topics):
+    def rewritten(name, topics, edit=None):
+        """Copy ``topics`` of the session, each message through ``edit(topic, message)``."""
         with BagReader(session) as bag, BagWriter(tmp_path / name) as out:
             for topic in topics:
                 out.add_topic(topic, *recorded_topics(('frame',))[topic])
             for absolute, msgtype, log_ns, data in bag.raw_messages():
-                if bag.relative(absolute) in topics:
-                    out.write(bag.relative(absolute), log_ns,
-                              TYPESTORE.deserialize_cdr(data, msgtype))
+                topic, message = bag.relative(absolute), TYPESTORE.deserialize_cdr(data, msgtype)
+                if topic in topics:
+                    out.write(topic, log_ns, message if edit is None else edit(topic, message))
         return tmp_path / name
 
-    no_truth = keeping('no_truth', FRAME_TOPIC)
-    no_flow = keeping('no_flow', FRAME_TOPIC, GROUND_TRUTH_TOPIC)
+    every_topic = (FRAME_TOPIC, GROUND_TRUTH_TOPIC, FLOW_ON_TOPIC)
+    no_truth = rewritten('no_truth', (FRAME_TOPIC,))
+    no_flow = rewritten('no_flow', every_topic[:2])
+    noise = np.random.default_rng(0)
+
+    def measured(topic, message):
+        # A tracker's reading, not a set point: the yaw wanders by a few tenths of a degree.
+        if topic == GROUND_TRUTH_TOPIC:
+            message.data = message.data.copy()
+            message.data[STATES.index('alpha')] += noise.normal(0.0, 0.005)
+        return message
+
+    noisy = rewritten('noisy', every_topic, measured)
+    still = rewritten('still', every_topic, lambda topic, message: message
+                      if topic != FLOW_ON_TOPIC else type(message)(data=False))
     fast, flowing = tmp_path / 'fast', tmp_path / 'flowing'
     record_bag(fast, Schedule.steady(NOMINAL, 2.0, lead_in_s=1.2),
                RecordSettings(rate_hz=2 * RATE_HZ, input_topics=('frame',)))
@@ -134,6 +149,11 @@ def test_bags_without_truth_or_flow_at_another_rate_or_without_still_water_are_r
         bag_rows(no_truth, PRETREATMENT)
     with pytest.raises(ValueError, match='no ground_truth/flow_on'):
         bag_rows(no_flow, PRETREATMENT)
+    with pytest.raises(ValueError, match='no row: the longest stretch .* lasts 0.02 s, .* '
+                                         r'changed at \d+ of \d+ flow-on frames: a measured'):
+        bag_rows(noisy, PRETREATMENT, WARMUP_S)
+    with pytest.raises(ValueError, match='no row: the flow is never on'):
+        bag_rows(still, PRETREATMENT, WARMUP_S)
     with pytest.raises(ValueError, match='frames come at 100.0 Hz, the pretreatment is at 50'):
         bag_rows(fast, PRETREATMENT)
     with pytest.raises(ValueError, match='the flow is on during the first 50 frames'):
