@@ -96,6 +96,7 @@ setup(
             'serial_driver = lateral_line_estimator.nodes.serial_driver:main',
             'virtual_stm32 = lateral_line_estimator.commands.virtual_stm32:main',
             'bag_replay = lateral_line_estimator.nodes.bag_replay:main',
+            'ground_truth = lateral_line_estimator.nodes.ground_truth:main',
         ],
     },
 )

@@ -40,3 +40,15 @@
     topics: []                        # topics to publish (relative or absolute); [] = all
     namespace: ''                     # namespace the sensor topics were recorded under; '' = found, '/' = root
     start_delay_s: 1.0                # wait before the first message, for subscribers to match
+/**/ground_truth:
+  ros__parameters:
+    # A flume rig's set points (docs/datasets.md), SI units; change them as the rig moves.
+    d: 0.0                            # m, leader above the follower
+    A: 0.3490658503988659             # rad, tail-beat amplitude (20 deg)
+    f: 0.8                            # Hz, tail-beat frequency
+    phi: 0.0                          # rad, tail-beat offset
+    alpha: 0.0                        # rad, relative yaw
+    beta: 0.0                         # rad, relative pitch
+    gamma: 0.0                        # rad, relative roll
+    flow_on: false                    # the flow runs; false during the still-water lead-in
+    publish_period_s: 0.5             # publish again this often, besides on every change

@@ -11,7 +11,7 @@ import re
 
 from lateral_line_estimator.driver.serial_link import LinkSettings, SerialLink
 from lateral_line_estimator.estimation.settings import DEFAULTS, ESTIMATOR_PARAMETERS
-from lateral_line_estimator.nodes import bag_replay, serial_driver
+from lateral_line_estimator.nodes import bag_replay, ground_truth, serial_driver
 import pytest
 
 from support.ros_graph import EstimateCollector, side_node, start_estimator, wait_for
@@ -64,14 +64,16 @@ def node_parameters(node):
     if node == 'estimator':
         return [(info.name, getattr(DEFAULTS, info.name), info.bounds, info.runtime)
                 for info in ESTIMATOR_PARAMETERS]
-    module = {'serial_driver': serial_driver, 'bag_replay': bag_replay}[node]
+    module = {'serial_driver': serial_driver, 'bag_replay': bag_replay,
+              'ground_truth': ground_truth}[node]
     return [(parameter.name, parameter.default, parameter.bounds, parameter.runtime)
             for parameter in module.PARAMETERS]
 
 
 @pytest.mark.parametrize('node, doc', [('estimator', 'estimator.md'),
                                        ('serial_driver', 'driver.md'),
-                                       ('bag_replay', 'bags.md')])
+                                       ('bag_replay', 'bags.md'),
+                                       ('ground_truth', 'datasets.md')])
 def test_the_docs_table_matches_the_declared_parameters(node, doc):
     table = parameter_table(doc)
     declared = node_parameters(node)

@@ -23,7 +23,8 @@ from support.ros_graph import (EstimateCollector, HandBoard, side_node, start_es
 
 NODE_MODULES = {'estimator': 'lateral_line_estimator.nodes.estimator_node',
                 'serial_driver': 'lateral_line_estimator.nodes.serial_driver',
-                'bag_replay': 'lateral_line_estimator.nodes.bag_replay'}
+                'bag_replay': 'lateral_line_estimator.nodes.bag_replay',
+                'ground_truth': 'lateral_line_estimator.nodes.ground_truth'}
 
 REFUSED_AT_START = [
     ('estimator', 'publish_rate_hz:=abc', 'parameter publish_rate_hz must be a floating-point'),
@@ -39,6 +40,8 @@ REFUSED_AT_START = [
     ('serial_driver', 'stuck_frames:=1', 'parameter stuck_frames must be from 2 to'),
     ('bag_replay', 'rate:=fast', 'parameter rate must be a floating-point'),
     ('bag_replay', 'rate:=-1.0', 'parameter rate must be from 0.0 to 1000.0'),
+    ('ground_truth', 'alpha:=4.0', 'parameter alpha must be from -3.2 to 3.2'),
+    ('ground_truth', 'flow_on:=1.0', 'parameter flow_on must be true or false'),
 ]
 
 
