@@ -14,8 +14,8 @@ import time
 from lateral_line_estimator.nodes.estimate_messages import decode_relative_states
 import numpy as np
 import pytest
-from support.ros_graph import (EstimateCollector, side_node, start_estimator, wait_for,
-                               wait_until_quiet)
+from support.ros_graph import (EstimateCollector, outputs_matched, side_node, start_estimator,
+                               wait_for, wait_until_quiet)
 
 DEG = math.pi / 180.0
 LEAD_IN_S, HOLD_S, STEP_RAD = 2.0, 3.0, 30 * DEG
@@ -28,35 +28,46 @@ steps:
 """
 
 
+class YawStepBoard:
+    """The virtual board on the yaw-step schedule, its pty behind ``link`` once started."""
+
+    def __init__(self, folder):
+        self.link, self.schedule = folder / 'board', folder / 'yaw_step.yaml'
+        self.schedule.write_text(SCHEDULE)
+        self.process = None
+
+    def start(self):
+        """Start the schedule; return its wall time of start, s."""
+        self.process = subprocess.Popen(
+            [sys.executable, '-m', 'lateral_line_estimator.commands.virtual_stm32', '--schedule',
+             str(self.schedule), '--seed', '3', '--duration', str(LEAD_IN_S + 2 * HOLD_S),
+             '--link', str(self.link)], stdout=subprocess.PIPE, text=True)
+        self.process.stdout.readline()
+        return time.time()
+
+
 @pytest.fixture
 def board(tmp_path):
-    """Return start() -> (symlink to the pty, wall time of the start); stops the board."""
-    processes = []
-
-    def start():
-        schedule, link = tmp_path / 'yaw_step.yaml', tmp_path / 'board'
-        schedule.write_text(SCHEDULE)
-        processes.append(subprocess.Popen(
-            [sys.executable, '-m', 'lateral_line_estimator.commands.virtual_stm32', '--schedule',
-             str(schedule), '--seed', '3', '--duration', str(LEAD_IN_S + 2 * HOLD_S),
-             '--link', str(link)], stdout=subprocess.PIPE, text=True))
-        processes[-1].stdout.readline()
-        return link, time.time()
-
-    yield start
-    for process in processes:
-        if process.poll() is None:
-            process.kill()
-        process.wait()
+    """Return a board not yet started; stops it after the test."""
+    board = YawStepBoard(tmp_path)
+    yield board
+    if board.process is not None:
+        if board.process.poll() is None:
+            board.process.kill()
+        board.process.wait()
 
 
 def test_estimates_follow_a_yaw_step_through_driver_and_estimator(graph, board, small_bundle):
     estimator = start_estimator(graph, small_bundle,
                                 publish_rate_hz=PUBLISH_RATE_HZ, aggregation_samples=25)
     collector = EstimateCollector(side_node(graph, 'collector'))
-    link, started = board()
-    # The driver waits for the link and opens it within its reconnect period.
-    graph.driver(port=str(link), reconnect_period_s=0.1)
+    # The driver waits for the link and opens it within its reconnect period. The board
+    # starts its schedule only once the chain is matched: on a loaded host discovery can
+    # take longer than the lead-in's still water.
+    driver = graph.driver(port=str(board.link), reconnect_period_s=0.1)
+    assert wait_for(lambda: driver._frame_publisher.subscriptions > 0
+                    and outputs_matched(estimator, 'relative_states', 'relative_pose'))
+    started = board.start()
     step_time = started + LEAD_IN_S + HOLD_S
     end_time = step_time + HOLD_S
     # Past the end by more than max_gap_s (0.5 s): the lost stream is reported too.
