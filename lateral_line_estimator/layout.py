@@ -109,6 +109,21 @@ class RelativeState:
 
 NOMINAL = RelativeState()
 
+#: How far a true state may sit from its nominal value, as a share of its study grid's
+#: span, and still count as held there: a rig's set points, rounded on the way.
+NOMINAL_TOLERANCE = 1e-3
+
+
+def off_nominal(state, values):
+    """
+    Return where ``values`` (SI) of ``state`` leave its nominal value.
+
+    By more than :data:`NOMINAL_TOLERANCE` of the span of the state's study grid.
+    """
+    spec = STATE_SPECS[state]
+    return (np.abs(np.asarray(values, dtype=float) - spec.nominal)
+            > NOMINAL_TOLERANCE * (max(spec.grid) - min(spec.grid)))
+
 
 def state_from_assignments(items, base=NOMINAL):
     """

@@ -24,17 +24,13 @@ from lateral_line_estimator.estimation.pretreatment import (pretreat_recording,
                                                             PretreatmentSettings)
 from lateral_line_estimator.estimation.sample_rate import RATE_TOLERANCE
 from lateral_line_estimator.estimation.settings import DEFAULTS
-from lateral_line_estimator.layout import NOMINAL, STATE_SPECS, STATES
+from lateral_line_estimator.layout import off_nominal, STATES
 from lateral_line_estimator.offline.bag_evaluation import BagFrames
 from lateral_line_estimator.offline.bagio import BagReader
 import numpy as np
 
 #: Frame intervals, in sample periods, that are one sample: a longer one lost frames.
 _ONE_PERIOD = (0.5, 1.5)
-
-#: How far a true state may sit from its nominal value, as a share of its study grid's
-#: span, and still count as held there: a rig's set points, rounded on the way.
-NOMINAL_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -155,14 +151,13 @@ def swept_state(rows, source):
     Return the one state that a one-at-a-time session (study protocol) sweeps.
 
     ``rows`` are the session's :class:`BagRows`. Every other state must sit at its
-    nominal value (``layout.NOMINAL``, within ``NOMINAL_TOLERANCE`` of its grid's span)
+    nominal value (``layout.off_nominal``: within 0.1 % of its grid's span)
     on every row; rows at the nominal values belong to the swept state's experiment, as
     the grid holds its nominal value. A session that moves several states, or none,
     raises ``ValueError`` naming ``source`` and the states.
     """
-    spans = np.array([np.ptp(STATE_SPECS[state].grid) for state in STATES])
-    off = np.abs(rows.values - NOMINAL.as_array()) > NOMINAL_TOLERANCE * spans
-    moved = [state for state, any_off in zip(STATES, off.any(axis=0)) if any_off]
+    moved = [state for column, state in enumerate(STATES)
+             if off_nominal(state, rows.values[:, column]).any()]
     if len(moved) == 1:
         return moved[0]
     if not moved:
