@@ -7,7 +7,10 @@ setting (its training data, or more like them: study files, or ``joint.csv``; re
 it to give an expert several directories). The
 gate, an extremely randomised regression forest (``offline.gate_training``), learns
 from which setting a window of features comes, and the estimator lets that setting's
-expert answer for every state (docs/model_bundle.md, "Mixture bundles"). ``--hold-s
+expert answer for every state (docs/model_bundle.md, "Mixture bundles"). With
+``--gate-labels experiment`` each state gets a gate of its own, and the first expert
+(given study files) answers a state only where the window looks like that state's own
+experiment or the nominal values. ``--hold-s
 NAME=SECONDS`` keeps that expert answering until the gate has preferred the other for
 that long. The experts are copied whole into ``--out``.
 """
@@ -20,7 +23,7 @@ from lateral_line_estimator.estimation.bundle import load_bundle
 from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.layout import SENSORS
 from lateral_line_estimator.offline.bundle_writer import check_destination, write_mixture_bundle
-from lateral_line_estimator.offline.gate_training import fit_gate
+from lateral_line_estimator.offline.gate_training import fit_gates, GATE_LABELS
 from lateral_line_estimator.offline.training import ForestSettings
 
 
@@ -70,6 +73,16 @@ def register(subparsers):
                              'none, every frame follows the gate)')
     parser.add_argument('--fallback', help='expert that answers when a sensor the gate reads '
                                            'is missing (default: the first)')
+    parser.add_argument('--gate-labels', choices=GATE_LABELS, default='setting',
+                        help="'setting': one gate for every state, learning from which "
+                             "expert's setting a window comes; 'experiment': a gate per "
+                             'state, the first expert (study files) answering it only on '
+                             "its own experiment's and the nominal windows (default "
+                             'setting)')
+    parser.add_argument('--threshold', type=float, default=0.5,
+                        help="the first expert answers where a gate's value (the weighted "
+                             'share of its training windows like this one that were '
+                             'labelled for it) is at least this (default 0.5)')
     parser.add_argument('--features', choices=('window', 'window+imu'), default='window+imu',
                         help="the gate's feature set, on all nine sensors (default window+imu)")
     parser.add_argument('--window-s', type=float, default=4.0,
@@ -104,16 +117,24 @@ def run(args):
     settings = ForestSettings(n_estimators=args.n_estimators, max_leaf_nodes=args.max_leaf_nodes,
                               max_depth=args.max_depth, algorithm='extra_trees',
                               max_features=1.0)
-    gate = fit_gate({name: data_dirs[name] for name in experts}, spec, first.pretreatment,
-                    settings, args.fallback or next(iter(experts)), cv_splits=args.cv_splits,
-                    random_state=args.seed, n_jobs=args.n_jobs)
-    gate = dataclasses.replace(gate, hold_s=hold_s)
-    write_mixture_bundle(args.out, experts, dict.fromkeys(first.models, gate),
-                         replace=args.force)
-    routed = gate.metrics.get('grouped_cv', {}).get('routed_to_own_expert', {})
-    for name in gate.experts:
-        share = f', {100 * routed[name]:.1f} % of its held-out windows sent to it' \
-            if name in routed else ''
-        print(f'{name}: {gate.metrics["rows"][name]} training windows{share}')
+    gates = fit_gates({name: data_dirs[name] for name in experts}, spec, first.pretreatment,
+                      settings, args.fallback or next(iter(experts)), states=tuple(first.models),
+                      labels=args.gate_labels, threshold=args.threshold,
+                      cv_splits=args.cv_splits,
+                      random_state=args.seed, n_jobs=args.n_jobs)
+    # One shared gate stays one object, so that it is written and evaluated once.
+    held = {id(gate): dataclasses.replace(gate, hold_s=hold_s) for gate in gates.values()}
+    gates = {state: held[id(gate)] for state, gate in gates.items()}
+    write_mixture_bundle(args.out, experts, gates, replace=args.force)
+    shared = len(held) == 1
+    for state, gate in gates.items():
+        routed = gate.metrics.get('grouped_cv', {}).get('routed_to_own_expert', {})
+        for name in gate.experts:
+            share = f', {100 * routed[name]:.1f} % of its held-out windows sent to it' \
+                if name in routed else ''
+            print(f'{"gate" if shared else f"gate of {state}"}: {name}: '
+                  f'{gate.metrics["rows"][name]} training windows{share}')
+        if shared:
+            break
     print(f'wrote {args.out}/manifest.json')
     return 0

@@ -209,6 +209,28 @@ def test_mix_writes_the_hold_times_it_is_given(mixture, tmp_path, capsys):
     assert load_bundle(tmp_path / 'held').models['alpha'].gate.hold_s == {'joint': 2.5}
 
 
+def test_mix_writes_experiment_gates_with_their_threshold(mixture, tmp_path, capsys):
+    _, study, joint, study_fresh, joint_fresh = mixture
+    arguments = ['mix', '--expert', f'study={study}', '--expert', f'joint={joint}',
+                 '--data', f'study={study_fresh}', '--data', f'joint={joint_fresh}',
+                 '--window-s', '1', '--n-estimators', '5', '--cv-splits', '2',
+                 '--gate-labels', 'experiment']
+    assert cli.main(arguments + ['--threshold', '0.3', '--out', str(tmp_path / 'own')]) == 0
+    assert 'gate: study:' in capsys.readouterr().out
+    gate = load_bundle(tmp_path / 'own').models['alpha'].gate
+    assert gate.threshold == 0.3 and gate.metrics['balanced'] is True
+    assert set(gate.metrics['grouped_cv']['routed_to_own_expert']) == {'study', 'joint'}
+    assert cli.main(arguments + ['--threshold', '1', '--out', str(tmp_path / 'bad')]) == 1
+    assert 'must lie in (0, 1)' in capsys.readouterr().err
+    swapped = ['mix', '--expert', f'joint={joint}', '--expert', f'study={study}',
+               '--data', f'joint={joint_fresh}', '--data', f'study={study_fresh}',
+               '--gate-labels', 'experiment', '--out', str(tmp_path / 'bad')]
+    assert cli.main(swapped) == 1
+    assert "need study files (<state>.csv) for the first expert, 'joint'" in (
+        capsys.readouterr().err)
+    assert not (tmp_path / 'bad').exists()
+
+
 def edited_copy(mixed, tmp_path, edit, path='manifest.json'):
     """Return a copy of the mixture whose file ``path`` (JSON) ``edit`` changed in place."""
     copy = tmp_path / 'copy'
