@@ -6,12 +6,13 @@ in a formation every state moves at once and its features leave the ranges it kn
 A bundle trained on that joint protocol works there but is far less accurate on the
 study's protocol. A mixture bundle (docs/model_bundle.md) holds both as complete
 bundles, its *experts*, and an :class:`ExpertGate` per state: a regression forest on a
-0/1 label of windows, so its output is the share of training windows like this one
-labelled for the first expert. At or above ``threshold`` the first expert answers,
-below it the second; where the gate's own features cannot be formed (a sensor it reads
-is missing) the ``fallback`` expert does. The shipped mixture's gate is one forest
-shared by every state, labelled by the setting a window came from
-(``offline.gate_training``).
+0/1 label of windows, so its output is the (weighted) share of training windows like
+this one labelled for the first expert. At or above ``threshold`` the first expert
+answers, below it the second; where the gate's own features cannot be formed (a sensor
+it reads is missing) the ``fallback`` expert does. The shipped mixture has a gate per
+state, which lets the study's expert answer a state only where the window looks like
+that state's own experiment or the nominal values (``offline.gate_training``); so in
+one frame some states may come from one expert and the rest from the other.
 
 Over time an :class:`ExpertHold` stands between the gate and the estimates: an expert
 with a hold time in :attr:`ExpertGate.hold_s` keeps answering until the gate has

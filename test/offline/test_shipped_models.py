@@ -2,16 +2,20 @@
 The shipped bundles in models/: load, checksums match, accuracy as their manifests claim.
 
 ``models/`` is a mixture of ``models/study`` and ``models/joint`` under a gate per
-state; each expert is checked against its own manifest, the mixture against them.
+state; each expert is checked against its own manifest, the mixture against them, and
+the gates against the setting each state's estimate should come from.
 """
 
 import hashlib
 import json
+import math
 from pathlib import Path
 
 from lateral_line_estimator import cli
 from lateral_line_estimator.estimation.bundle import load_bundle
-from lateral_line_estimator.layout import STATES
+from lateral_line_estimator.estimation.estimator import OnlineEstimator
+from lateral_line_estimator.layout import NOMINAL, STATES
+from lateral_line_estimator.offline.estimator_bench import simulated_stream
 import pytest
 
 MODELS = Path(__file__).resolve().parents[2] / 'models'
@@ -62,12 +66,38 @@ def test_all_seven_states_load_and_are_labelled_simulated(bundle, default_bundle
     assert default_bundle.pretreatment == bundle.pretreatment
 
 
-def test_the_default_gate_sends_held_out_windows_to_their_own_settings_expert(
+def test_each_state_has_its_own_gate_that_keeps_its_own_experiment_with_the_study(
         default_bundle):
-    gates = {id(model.gate): model.gate for model in default_bundle.models.values()}
-    assert len(gates) == 1  # one gate serves every state
-    routed = next(iter(gates.values())).metrics['grouped_cv']['routed_to_own_expert']
-    assert routed['study'] > 0.99 and routed['joint'] > 0.99, routed
+    gates = {state: model.gate for state, model in default_bundle.models.items()}
+    assert len({id(gate) for gate in gates.values()}) == len(STATES)
+    for state, gate in gates.items():
+        assert gate.threshold == 0.2 and gate.metrics['balanced'] is True, state
+        assert gate.hold_s == {}, state
+        routed = gate.metrics['grouped_cv']['routed_to_own_expert']
+        assert routed['study'] > 0.99, (state, routed)
+
+
+@pytest.mark.parametrize('held, from_study', [
+    ({}, set(STATES)),
+    ({'alpha': math.radians(20.0)}, {'alpha'}),
+    ({'A': math.radians(30.0)}, {'A'}),
+    ({'phi': math.radians(-20.0)}, {'phi'}),
+    ({'d': 0.015, 'A': math.radians(12.0), 'f': 0.6, 'phi': math.radians(15.0),
+      'alpha': math.radians(25.0), 'beta': math.radians(6.0), 'gamma': math.radians(-15.0)},
+     set()),
+])
+def test_the_study_answers_only_the_state_its_sweep_moves(default_bundle, held, from_study):
+    """One state off nominal: the study's expert answers it, the joint one the rest."""
+    frames, _ = simulated_stream(default_bundle, 10.0, NOMINAL.replace(**held), seed=11)
+    estimator = OnlineEstimator(default_bundle)
+    answered = {state: set() for state in STATES}
+    for number, frame in enumerate(frames):
+        estimator.update(frame)
+        if number >= len(frames) - 100:
+            for state in STATES:
+                answered[state].add(estimator.experts[state])
+    assert answered == {state: {'study' if state in from_study else 'joint'}
+                        for state in STATES}
 
 
 def test_checksums_and_size_budget():
