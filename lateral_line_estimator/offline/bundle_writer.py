@@ -168,14 +168,22 @@ def _staged(path, replace, write):
     return result
 
 
+def _gate_share(state, gate):
+    """Return what a gate's value is the share of, as its labels say (gate_training)."""
+    first = gate.experts[0]
+    if gate.metrics.get('labels') == 'experiment':
+        return (f'weighted share of training windows like this one that came from the '
+                f'experiment of {state} in the setting of {first} or from its nominal values')
+    return f'share of training windows like this one that came from the setting of {first}'
+
+
 def _gate_entry(state, gate, file_name, digest):
     spec = gate.features
     first, second = gate.experts
     return {
         'file': file_name, 'sha256': digest,
-        'description': f'which expert answers for {state}: the share of training windows '
-                       f'like this one that came from the setting of {first}; >= threshold: '
-                       f'{first}, else {second}',
+        'description': f'which expert answers for {state}: the {_gate_share(state, gate)}; '
+                       f'>= threshold: {first}, else {second}',
         'experts': list(gate.experts), 'threshold': gate.threshold, 'fallback': gate.fallback,
         'features': spec.to_dict(), 'feature_names': list(spec.names),
         'feature_min': [float(v) for v in gate.feature_min],

@@ -216,17 +216,19 @@ def balanced_weights(labels):
 
 
 def _fit_one(windows, labels, spec, experts, fallback, threshold, settings, cv_splits,
-             random_state, n_jobs, dataset, balanced):
+             random_state, n_jobs, dataset, mode):
     """
     Return the :class:`ExpertGate` fitted on ``windows`` with ``labels``.
 
-    With ``balanced``, each label's windows weigh one half in all
-    (:func:`balanced_weights`), so that its leaves hold weighted shares.
+    ``mode`` is the :data:`GATE_LABELS` entry the labels follow; with ``experiment``
+    each label's windows weigh one half in all (:func:`balanced_weights`), so that its
+    leaves hold weighted shares.
     """
     features = windows.features
+    balanced = mode == 'experiment'
     weights = balanced_weights(labels) if balanced else None
-    metrics = {'rows': {name: int(np.sum(labels == 1.0 - index))
-                        for index, name in enumerate(experts)}}
+    metrics = {'labels': mode, 'rows': {name: int(np.sum(labels == 1.0 - index))
+                                        for index, name in enumerate(experts)}}
     if balanced:
         metrics['balanced'] = True
     if cv_splits:
@@ -287,8 +289,8 @@ def fit_gates(data_dirs, spec, pretreatment, settings, fallback, states=STATES,
                             threshold=threshold, settings=settings, cv_splits=cv_splits,
                             random_state=random_state, n_jobs=n_jobs, dataset=dataset)
     if labels == 'setting':
-        return dict.fromkeys(states, fit(windows.labels(), balanced=False))
+        return dict.fromkeys(states, fit(windows.labels(), mode=labels))
     # A state's own experiment is a few percent of the windows; unweighted, a gate sent
     # 30 % of the depth sweep's held-out windows to the joint expert, whose d on the
     # study's protocol is no better than a constant.
-    return {state: fit(windows.labels(state), balanced=True) for state in states}
+    return {state: fit(windows.labels(state), mode=labels) for state in states}

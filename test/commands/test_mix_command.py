@@ -219,6 +219,9 @@ def test_mix_writes_experiment_gates_with_their_threshold(mixture, tmp_path, cap
     assert 'gate: study:' in capsys.readouterr().out
     gate = load_bundle(tmp_path / 'own').models['alpha'].gate
     assert gate.threshold == 0.3 and gate.metrics['balanced'] is True
+    assert gate.metrics['labels'] == 'experiment'
+    entry = json.loads((tmp_path / 'own' / 'manifest.json').read_text())['gates']['alpha']
+    assert 'came from the experiment of alpha in the setting of study' in entry['description']
     assert set(gate.metrics['grouped_cv']['routed_to_own_expert']) == {'study', 'joint'}
     assert cli.main(arguments + ['--threshold', '1', '--out', str(tmp_path / 'bad')]) == 1
     assert 'must lie in (0, 1)' in capsys.readouterr().err
