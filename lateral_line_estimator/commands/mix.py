@@ -127,14 +127,12 @@ def run(args):
     gates = {state: held[id(gate)] for state, gate in gates.items()}
     write_mixture_bundle(args.out, experts, gates, replace=args.force)
     shared = len(held) == 1
-    for state, gate in gates.items():
+    for state, gate in list(gates.items())[:1] if shared else gates.items():
         routed = gate.metrics.get('grouped_cv', {}).get('routed_to_own_expert', {})
         for name in gate.experts:
             share = f', {100 * routed[name]:.1f} % of its held-out windows sent to it' \
                 if name in routed else ''
             print(f'{"gate" if shared else f"gate of {state}"}: {name}: '
                   f'{gate.metrics["rows"][name]} training windows{share}')
-        if shared:
-            break
     print(f'wrote {args.out}/manifest.json')
     return 0

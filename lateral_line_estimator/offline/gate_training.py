@@ -274,6 +274,8 @@ def fit_gates(data_dirs, spec, pretreatment, settings, fallback, states=STATES,
         raise ValueError(f'fallback {fallback!r} is not one of the experts {list(experts)}')
     if labels not in GATE_LABELS:
         raise ValueError(f'gate labels {labels!r}: choose one of {list(GATE_LABELS)}')
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f'gate threshold {threshold}: it must lie in (0, 1)')
     if labels == 'experiment':
         stems = {path.stem for directory in data_dirs[experts[0]]
                  for path in Path(directory).glob('*.csv')}
@@ -283,8 +285,6 @@ def fit_gates(data_dirs, spec, pretreatment, settings, fallback, states=STATES,
     windows = gate_windows(data_dirs, spec, pretreatment, n_jobs)
     dataset = {name: [Path(directory).name for directory in directories]
                for name, directories in data_dirs.items()}
-    if not 0.0 < threshold < 1.0:
-        raise ValueError(f'gate threshold {threshold}: it must lie in (0, 1)')
     fit = functools.partial(_fit_one, windows, spec=spec, experts=experts, fallback=fallback,
                             threshold=threshold, settings=settings, cv_splits=cv_splits,
                             random_state=random_state, n_jobs=n_jobs, dataset=dataset)
