@@ -22,7 +22,7 @@ import statistics
 
 from lateral_line_estimator.estimation.bundle import feature_limits
 from lateral_line_estimator.estimation.features import StreamFeatures
-from lateral_line_estimator.estimation.forest import ForestGroups
+from lateral_line_estimator.estimation.forest import ForestSet
 from lateral_line_estimator.estimation.frame_sync import SensorFrame
 from lateral_line_estimator.estimation.mixture import ExpertHold, GATE_PREFIX
 from lateral_line_estimator.estimation.pretreatment import accel_usable, StreamPretreatment
@@ -340,13 +340,10 @@ class OnlineEstimator:
         #: The predictor: ``(inputs, needed=None) -> (means, stds)`` per head, ``inputs``
         #: every head's features laid end to end in :attr:`heads` order
         #: (:attr:`feature_slices`; NaN where a head has none, its output then ignored),
-        #: ``needed`` the heads to evaluate (:class:`ForestGroups`: a mixture's experts
-        #: are groups that share the gates, so the gates and one expert run in one
-        #: loop). The bench replaces it with scikit-learn's.
-        group_of = {expert: index for index, expert in enumerate(bundle.experts)}
-        self.predict = ForestGroups(
-            {name: model.forest for name, model in self.heads.items()},
-            [group_of.get(name.split('/')[0]) for name in names])
+        #: ``needed`` the heads to evaluate, in one level loop (a mixture's gates and the
+        #: experts that answered the last frame). The bench replaces it with scikit-learn's.
+        self.predict = ForestSet({name: model.forest
+                                  for name, model in self.heads.items()}).predict_vector
         self._gate_heads = None if not bundle.is_mixture else np.array(
             [name.startswith(GATE_PREFIX) for name in names])
         self._every_head = np.ones(len(names), dtype=bool)

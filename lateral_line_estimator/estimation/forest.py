@@ -274,8 +274,10 @@ class ForestSet:
     Several named forests (one per state) evaluated together in one level loop.
 
     Everything is laid out at construction; a call fills one input vector, runs the
-    level loop over all trees of all forests and reduces per forest. This is what
-    the estimator runs at every frame.
+    level loop over the trees of the forests asked for (all, unless ``needed`` says
+    otherwise) and reduces per forest. This is what the estimator runs at every frame:
+    a mixture bundle's gates and the experts answering, in one loop, each forest's
+    nodes held once.
     """
 
     def __init__(self, forests: Mapping[str, PackedForest]):
@@ -315,20 +317,27 @@ class ForestSet:
         mean, std = self.predict_vector(inputs)
         return {name: (float(mean[g]), float(std[g])) for g, name in enumerate(self.names)}
 
-    def predict_vector(self, inputs):
+    def predict_vector(self, inputs, needed=None):
         """
         Predict one sample from all forests' features laid end to end.
 
         ``inputs`` is (n_inputs,): each forest's input vector in :attr:`names` order (what
-        the estimator assembles anyway). Return (mean (n_forests,), std (n_forests,)) in
-        the states' SI units; NaN for a forest given a non-finite input.
+        the estimator assembles anyway). ``needed`` (n_forests,) bool selects the forests
+        to walk (None: all), in one level loop; the others' entries are NaN and their
+        inputs are not read. Return (mean (n_forests,), std (n_forests,)) in the states'
+        SI units; NaN for a forest given a non-finite input.
         """
         if np.shape(inputs) != (self._evaluator.n_inputs,):
             raise ValueError(f'expected ({self._evaluator.n_inputs},) inputs, got shape '
                              f'{np.shape(inputs)}')
-        mean, std = self._evaluator.group_mean_std(
-            self._evaluator.tree_values(np.asarray(inputs)[np.newaxis]))
-        return mean[0], std[0]
+        selection = (self._evaluator.every_forest if needed is None
+                     else self._evaluator.select(needed))
+        mean, std = np.full(len(self.names), np.nan), np.full(len(self.names), np.nan)
+        if len(selection.forests):
+            values = self._evaluator.tree_values(np.asarray(inputs)[np.newaxis], selection)
+            chosen_mean, chosen_std = self._evaluator.group_mean_std(values, selection)
+            mean[selection.forests], std[selection.forests] = chosen_mean[0], chosen_std[0]
+        return mean, std
 
     def predict(self, features: Mapping[str, np.ndarray]):
         """
@@ -345,62 +354,3 @@ class ForestSet:
             inputs = np.concatenate([block.astype(np.float32) for block in blocks], axis=1)
         mean, std = self._evaluator.group_mean_std(self._evaluator.tree_values(inputs))
         return {name: (mean[:, g], std[:, g]) for g, name in enumerate(self.names)}
-
-
-class ForestGroups:
-    """
-    Named forests in groups, a group evaluated only when one of its forests is needed.
-
-    ``forests`` maps names to forests in input order, as :class:`ForestSet` takes them;
-    ``groups`` gives each forest's group, the groups consecutive (``[0, 0, 1, 1]``), or
-    None for a shared forest, which every group carries. Each group is one
-    :class:`ForestSet` over its forests and the shared ones, so the shared forests are
-    walked in the same level loop as whichever group runs (with no group at all, one set
-    holds every forest). A mixture bundle's estimator shares its gates and asks per frame
-    for them and for the expert that answered the last frame, one loop; the other
-    expert's trees are walked only when the gate turns to it.
-    """
-
-    def __init__(self, forests: Mapping[str, PackedForest], groups):
-        names = list(forests)
-        groups = list(groups)
-        grouped = [group for group in groups if group is not None]
-        if len(groups) != len(names) or grouped != sorted(grouped):
-            raise ValueError(f'groups must give each of the {len(names)} forests a group or '
-                             f'None, the groups in non-decreasing order; got {groups}')
-        self.n_forests = len(names)
-        widths = [forests[name].n_features for name in names]
-        starts = np.cumsum([0] + widths)
-        self.n_inputs = int(starts[-1])
-        shared = [row for row, group in enumerate(groups) if group is None]
-        self._sets = []
-        for group in dict.fromkeys(grouped) or [None]:
-            # The group's own forests decide that it runs; without groups, all are its own.
-            own = [row for row, given in enumerate(groups)
-                   if given is not None and given == group] or shared
-            rows = own + [row for row in shared if row not in own]
-            deciding = np.zeros(self.n_forests, dtype=bool)
-            deciding[own] = True
-            columns = np.concatenate([np.arange(starts[row], starts[row + 1]) for row in rows])
-            forest_set = ForestSet({names[row]: forests[names[row]] for row in rows})
-            self._sets.append((forest_set, np.array(rows), columns, deciding))
-
-    def __call__(self, inputs, needed=None):
-        """
-        Return (mean, std) per forest, each (n_forests,), for one input vector.
-
-        ``needed`` (n_forests,) bool selects the forests to evaluate (None: all): every
-        group holding one of them runs, and when only shared forests are needed, the
-        first group. Entries of forests not evaluated are NaN, as are those of a forest
-        given non-finite input.
-        """
-        if np.shape(inputs) != (self.n_inputs,):
-            raise ValueError(f'expected ({self.n_inputs},) inputs, got shape {np.shape(inputs)}')
-        needed = np.ones(self.n_forests, dtype=bool) if needed is None else needed
-        mean, std = np.full(self.n_forests, np.nan), np.full(self.n_forests, np.nan)
-        running = [entry for entry in self._sets if np.any(needed & entry[3])]
-        if not running and np.any(needed):
-            running = self._sets[:1]  # only shared forests are needed: any group has them
-        for forest_set, rows, columns, _ in running:
-            mean[rows], std[rows] = forest_set.predict_vector(inputs[columns])
-        return mean, std

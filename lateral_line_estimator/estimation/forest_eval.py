@@ -14,6 +14,8 @@ in float32 against those rounded-down thresholds, so it takes the same branch as
 scikit-learn at every node, including inputs lying exactly on a threshold.
 """
 
+from typing import NamedTuple
+
 import numpy as np
 
 #: Upper bound on (samples x trees) evaluated in one batch chunk, to bound memory
@@ -32,6 +34,23 @@ _UNCHECKED_DEPTH = 16
 
 #: Layout of the evaluator's node record, in int32 words.
 _FIRST_CHILD, _FEATURE, _THRESHOLD, _RECORD_WORDS = 0, 1, 2, 4
+
+
+class TreeSelection(NamedTuple):
+    """
+    Some of an evaluator's forests: the trees to walk and how to reduce them per forest.
+
+    ``forests`` (k,) the selected forests' indices, increasing; ``roots`` their trees'
+    root records, forest after forest; ``tree_starts`` and ``tree_counts`` (k,) each
+    forest's first position and number of trees among them; ``tree_forest`` the
+    position in ``forests`` of each selected tree.
+    """
+
+    forests: np.ndarray
+    roots: np.ndarray
+    tree_starts: np.ndarray
+    tree_counts: np.ndarray
+    tree_forest: np.ndarray
 
 
 class LevelEvaluator:
@@ -57,7 +76,6 @@ class LevelEvaluator:
         self.n_inputs = sum(f.n_features for f in forests)
         self.n_trees = sum(f.n_trees for f in forests)
         self.tree_counts = np.array([f.n_trees for f in forests])
-        self.tree_forest = np.repeat(np.arange(self.n_forests), self.tree_counts)
         self.depth = max(f.max_depth for f in forests)
         self.check_every = _CHECK_EVERY if self.depth > _UNCHECKED_DEPTH else self.depth + 1
         node_starts = np.cumsum([0] + [f.n_nodes for f in forests])[:-1]
@@ -87,38 +105,69 @@ class LevelEvaluator:
                                         _float32_at_most(threshold[order])).view(np.int32)
         self.records = words.view(f'V{words.itemsize * _RECORD_WORDS}').ravel()
         self.value = value[order]
+        # Breadth first, tree t's root is record t.
         self.roots = np.arange(len(roots), dtype=np.int32)
+        self._selections = {}
+        self.every_forest = self.select(np.ones(self.n_forests, dtype=bool))
 
-    def tree_values(self, inputs):
+    def select(self, forests):
         """
-        Return every tree's prediction for each row of ``inputs``, (n, n_trees).
+        Return the :class:`TreeSelection` of the forests where the mask ``forests`` is True.
 
-        ``inputs`` is (n, n_inputs); it is cast to float32 as scikit-learn does. Trees
-        of a forest with any non-finite input in a row give NaN in that row.
+        Selections are kept: a caller asks for the same few again and again.
         """
+        forests = np.asarray(forests, dtype=bool)
+        if forests.shape != (self.n_forests,):
+            raise ValueError(f'expected a ({self.n_forests},) forest mask, got shape '
+                             f'{forests.shape}')
+        key = forests.tobytes()
+        if key not in self._selections:
+            chosen = np.flatnonzero(forests)
+            counts = self.tree_counts[chosen]
+            self._selections[key] = TreeSelection(
+                forests=chosen,
+                roots=np.concatenate([self.roots[start:start + count] for start, count in
+                                      zip(self.tree_starts[chosen], counts)] or [self.roots[:0]]),
+                tree_starts=np.cumsum(np.concatenate([[0], counts]))[:-1],
+                tree_counts=counts,
+                tree_forest=np.repeat(np.arange(len(chosen)), counts))
+        return self._selections[key]
+
+    def tree_values(self, inputs, selection=None):
+        """
+        Return each selected tree's prediction for each row of ``inputs``.
+
+        ``inputs`` is (n, n_inputs), every forest's columns (those of forests not
+        selected are not read); it is cast to float32 as scikit-learn does.
+        ``selection`` (:meth:`select`; None: every forest) gives the trees walked, so the
+        result is (n, trees selected). Trees of a forest with any non-finite input in a
+        row give NaN in that row.
+        """
+        selection = self.every_forest if selection is None else selection
         with np.errstate(over='ignore'):
             inputs = np.asarray(inputs, dtype=np.float32)
         finite = np.isfinite(inputs)
         all_finite = finite.all()
         if not all_finite:
             inputs = np.where(finite, inputs, np.float32(0.0))
-        rows = len(inputs)
-        values = np.empty((rows, self.n_trees))
-        chunk = max(1, _CHUNK_ENTRIES // self.n_trees)
+        rows, roots = len(inputs), selection.roots
+        values = np.empty((rows, len(roots)))
+        chunk = max(1, _CHUNK_ENTRIES // max(len(roots), 1))
         for start in range(0, rows, chunk):
             block = inputs[start:start + chunk]
-            leaves = self._leaves(block.ravel(), len(block))
+            leaves = self._leaves(block.ravel(), len(block), roots)
             values[start:start + chunk] = self.value[leaves].reshape(len(block), -1)
         if not all_finite:
-            forest_ok = np.logical_and.reduceat(finite, self.input_starts, axis=1)
-            values[~forest_ok[:, self.tree_forest]] = np.nan
+            forest_ok = np.logical_and.reduceat(finite, self.input_starts,
+                                                axis=1)[:, selection.forests]
+            values[~forest_ok[:, selection.tree_forest]] = np.nan
         return values
 
-    def _leaves(self, inputs, rows):
+    def _leaves(self, inputs, rows, roots):
         """Return the leaf reached by every (row, tree) pair, row-major, as node indices."""
-        node = np.tile(self.roots, rows)
+        node = np.tile(roots, rows)
         # Offset of each pair's row in the flat inputs; a lone row needs none.
-        row_base = (np.repeat(np.arange(rows, dtype=np.int32) * self.n_inputs, self.n_trees)
+        row_base = (np.repeat(np.arange(rows, dtype=np.int32) * self.n_inputs, len(roots))
                     if rows > 1 else None)
         leaves, active = None, None
         for level in range(1, self.depth + 1):
@@ -148,17 +197,19 @@ class LevelEvaluator:
         leaves[active] = node
         return leaves
 
-    def group_mean_std(self, values):
+    def group_mean_std(self, values, selection=None):
         """
-        Return per-forest (mean, std) of tree predictions, each (n, n_forests).
+        Return per selected forest (mean, std) of tree predictions, each (n, k).
 
-        ``values`` is (n, n_trees) from :meth:`tree_values`; std is the population
-        standard deviation over the forest's trees.
+        ``values`` is (n, trees selected) from :meth:`tree_values` with the same
+        ``selection`` (None: every forest); std is the population standard deviation
+        over the forest's trees.
         """
-        mean = np.add.reduceat(values, self.tree_starts, axis=1) / self.tree_counts
-        deviation = values - mean[:, self.tree_forest]
-        variance = np.add.reduceat(deviation * deviation, self.tree_starts, axis=1)
-        return mean, np.sqrt(variance / self.tree_counts)
+        selection = self.every_forest if selection is None else selection
+        mean = np.add.reduceat(values, selection.tree_starts, axis=1) / selection.tree_counts
+        deviation = values - mean[:, selection.tree_forest]
+        variance = np.add.reduceat(deviation * deviation, selection.tree_starts, axis=1)
+        return mean, np.sqrt(variance / selection.tree_counts)
 
 
 def _float32_at_most(threshold):

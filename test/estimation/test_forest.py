@@ -6,7 +6,7 @@ import sys
 
 from hypothesis import given, settings, strategies as st
 from lateral_line_estimator.estimation import forest_eval
-from lateral_line_estimator.estimation.forest import ForestGroups, ForestSet, PackedForest
+from lateral_line_estimator.estimation.forest import ForestSet, PackedForest
 from lateral_line_estimator.layout import STATES
 from lateral_line_estimator.offline.sklearn_forest import pack_sklearn, to_sklearn
 import numpy as np
@@ -153,43 +153,48 @@ def test_from_sklearn_rejects_what_it_cannot_pack():
         pack_sklearn([DecisionTreeRegressor().fit(X, y), 'tree'])
 
 
-def test_forest_groups_evaluate_only_the_groups_asked_for(forests):
+def test_a_forest_set_walks_only_the_forests_asked_for(forests):
     packed = {name: pack_sklearn(model) for name, (model, _) in forests.items()}
     inputs = np.concatenate([X[5] for _, X in forests.values()])
-    together = ForestSet(packed).predict_vector(inputs)
-    groups = ForestGroups(packed, [0, 0, 1, 2])
-    np.testing.assert_array_equal(groups(inputs), together)
-    # Asking for 'three' alone runs its group (with 'one') and leaves the others NaN.
-    mean, std = groups(inputs, np.array([False, True, False, False]))
-    np.testing.assert_array_equal(mean[:2], together[0][:2])
-    np.testing.assert_array_equal(std[:2], together[1][:2])
-    assert np.isnan(mean[2:]).all() and np.isnan(std[2:]).all()
-    with pytest.raises(ValueError, match='non-decreasing'):
-        ForestGroups(packed, [1, 0, 0, 0])
-    with pytest.raises(ValueError, match='inputs'):
-        groups(inputs[:-1])
-
-
-def test_shared_forests_run_with_whichever_group_runs(forests):
-    packed = {name: pack_sklearn(model) for name, (model, _) in forests.items()}
-    inputs = np.concatenate([X[7] for _, X in forests.values()])
-    together = ForestSet(packed).predict_vector(inputs)
-    # The second forest is shared, like a mixture's gate between two experts.
-    groups = ForestGroups(packed, [0, None, 1, 1])
-    np.testing.assert_array_equal(groups(inputs), together)
-    for needed, evaluated in (([False, True, False, False], [True, True, False, False]),
-                              ([True, True, False, False], [True, True, False, False]),
-                              ([False, True, True, False], [False, True, True, True]),
-                              ([False, False, False, True], [False, True, True, True])):
-        mean, std = groups(inputs, np.array(needed))
-        evaluated = np.array(evaluated)
-        np.testing.assert_array_equal(mean[evaluated], together[0][evaluated])
-        np.testing.assert_array_equal(std[evaluated], together[1][evaluated])
-        assert np.isnan(mean[~evaluated]).all() and np.isnan(std[~evaluated]).all()
-    mean, std = groups(inputs, np.zeros(4, dtype=bool))
+    forest_set = ForestSet(packed)
+    together = forest_set.predict_vector(inputs)
+    assert np.isfinite(together).all()
+    widths = [forest.n_features for forest in packed.values()]
+    starts = np.cumsum([0] + widths)
+    for needed in ([False, True, False, False], [True, False, True, True],
+                   [False, False, False, True], [True] * 4):
+        needed = np.array(needed)
+        # The inputs of forests not asked for are not read: NaN there changes nothing.
+        blanked = inputs.copy()
+        for row in np.flatnonzero(~needed):
+            blanked[starts[row]:starts[row + 1]] = np.nan
+        mean, std = forest_set.predict_vector(blanked, needed)
+        np.testing.assert_array_equal(mean[needed], together[0][needed])
+        np.testing.assert_array_equal(std[needed], together[1][needed])
+        assert np.isnan(mean[~needed]).all() and np.isnan(std[~needed]).all()
+    mean, std = forest_set.predict_vector(inputs, np.zeros(4, dtype=bool))
     assert np.isnan(mean).all() and np.isnan(std).all()
-    # Without groups every forest is shared: one set holds them all.
-    np.testing.assert_array_equal(ForestGroups(packed, [None] * 4)(inputs), together)
+    with pytest.raises(ValueError, match='forest mask'):
+        forest_set.predict_vector(inputs, np.ones(3, dtype=bool))
+    with pytest.raises(ValueError, match='inputs'):
+        forest_set.predict_vector(inputs[:-1])
+
+
+def test_a_selection_is_built_once_and_reduces_per_forest(forests):
+    packed = [pack_sklearn(model) for model, _ in forests.values()]
+    evaluator = forest_eval.LevelEvaluator(packed)
+    mask = np.array([True, False, True, False])
+    selection = evaluator.select(mask)
+    assert evaluator.select(mask.copy()) is selection
+    np.testing.assert_array_equal(selection.forests, [0, 2])
+    np.testing.assert_array_equal(selection.tree_counts, [packed[0].n_trees, packed[2].n_trees])
+    assert len(selection.roots) == packed[0].n_trees + packed[2].n_trees
+    X = forests['capped'][1][:4]
+    inputs = np.concatenate([X[:, :forest.n_features] for forest in packed], axis=1)
+    mean, std = evaluator.group_mean_std(evaluator.tree_values(inputs, selection), selection)
+    every_mean, every_std = evaluator.group_mean_std(evaluator.tree_values(inputs))
+    np.testing.assert_array_equal(mean, every_mean[:, [0, 2]])
+    np.testing.assert_array_equal(std, every_std[:, [0, 2]])
 
 
 def test_shape_and_counts(forests):
