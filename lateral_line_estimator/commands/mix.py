@@ -10,7 +10,8 @@ from which setting a window of features comes, and the estimator lets that setti
 expert answer for every state (docs/model_bundle.md, "Mixture bundles"). With
 ``--gate-labels experiment`` each state gets a gate of its own, and the first expert
 (given study files) answers a state only where the window looks like that state's own
-experiment or the nominal values. ``--hold-s
+experiment or the nominal values, where its gate's value reaches ``--threshold`` (one
+value, or ``STATE=T`` per state). ``--hold-s
 NAME=SECONDS`` keeps that expert answering until the gate has preferred the other for
 that long. The experts are copied whole into ``--out``.
 """
@@ -38,20 +39,47 @@ def _named(texts, option):
     return named
 
 
+def _number(text):
+    """Return ``text`` as a float; NaN for text that is not a finite number."""
+    try:
+        number = float(text)
+    except ValueError:
+        return math.nan
+    return number if math.isfinite(number) else math.nan
+
+
 def _hold_times(texts, experts):
     """Return ``{expert: seconds}`` from NAME=SECONDS values naming ``experts``."""
     hold_s = {}
     for text in texts:
         name, _, value = text.partition('=')
-        try:
-            seconds = float(value)
-        except ValueError:
-            seconds = math.nan
-        if name not in experts or not math.isfinite(seconds) or seconds < 0:
+        seconds = _number(value)
+        if name not in experts or not seconds >= 0:
             raise ValueError(f'--hold-s takes NAME=SECONDS with NAME one of {list(experts)} '
                              f'and SECONDS >= 0, got {text!r}')
         hold_s[name] = seconds
     return hold_s
+
+
+def _thresholds(texts, states):
+    """
+    Return the gate threshold: one float, or ``{state: float}`` if a value names a state.
+
+    ``texts`` are ``--threshold`` values: ``T`` for every gate (0.5 if none is given)
+    and ``STATE=T`` for one state's, which wins over ``T``.
+    """
+    default, named = 0.5, {}
+    for text in texts:
+        name, separator, value = text.rpartition('=')
+        number = _number(value)
+        if (separator and name not in states) or math.isnan(number):
+            raise ValueError(f'--threshold takes T or STATE=T with STATE one of {list(states)} '
+                             f'and T a number, got {text!r}')
+        if separator:
+            named[name] = number
+        else:
+            default = number
+    return {state: named.get(state, default) for state in states} if named else default
 
 
 def register(subparsers):
@@ -79,10 +107,11 @@ def register(subparsers):
                              'state, the first expert (study files) answering it only on '
                              "its own experiment's and the nominal windows (default "
                              'setting)')
-    parser.add_argument('--threshold', type=float, default=0.5,
+    parser.add_argument('--threshold', action='append', default=[], metavar='[STATE=]T',
                         help="the first expert answers where a gate's value (the weighted "
                              'share of its training windows like this one that were '
-                             'labelled for it) is at least this (default 0.5)')
+                             "labelled for it) is at least T; STATE=T sets that state's own "
+                             '(--gate-labels experiment); repeatable (default 0.5)')
     parser.add_argument('--features', choices=('window', 'window+imu'), default='window+imu',
                         help="the gate's feature set, on all nine sensors (default window+imu)")
     parser.add_argument('--window-s', type=float, default=4.0,
@@ -117,9 +146,10 @@ def run(args):
     settings = ForestSettings(n_estimators=args.n_estimators, max_leaf_nodes=args.max_leaf_nodes,
                               max_depth=args.max_depth, algorithm='extra_trees',
                               max_features=1.0)
+    states = tuple(first.models)
     gates = fit_gates({name: data_dirs[name] for name in experts}, spec, first.pretreatment,
-                      settings, args.fallback or next(iter(experts)), states=tuple(first.models),
-                      labels=args.gate_labels, threshold=args.threshold,
+                      settings, args.fallback or next(iter(experts)), states=states,
+                      labels=args.gate_labels, threshold=_thresholds(args.threshold, states),
                       cv_splits=args.cv_splits,
                       random_state=args.seed, n_jobs=args.n_jobs)
     # One shared gate stays one object, so that it is written and evaluated once.

@@ -263,7 +263,8 @@ def fit_gates(data_dirs, spec, pretreatment, settings, fallback, states=STATES,
     that answers where the gate's features cannot be formed; ``labels`` one of
     :data:`GATE_LABELS`: ``setting`` gives every state one shared gate, ``experiment``
     each state its own (module docstring); the first expert answers where a gate's value
-    is at least ``threshold``. The metrics record the windows labelled for
+    is at least ``threshold``, one value for every gate or, with ``experiment``, a
+    ``{state: value}`` of every state's. The metrics record the windows labelled for
     each expert and, over ``cv_splits`` folds of whole recordings (0: none), the share of
     each expert's held-out windows the gate sent to it.
     """
@@ -274,8 +275,7 @@ def fit_gates(data_dirs, spec, pretreatment, settings, fallback, states=STATES,
         raise ValueError(f'fallback {fallback!r} is not one of the experts {list(experts)}')
     if labels not in GATE_LABELS:
         raise ValueError(f'gate labels {labels!r}: choose one of {list(GATE_LABELS)}')
-    if not 0.0 < threshold < 1.0:
-        raise ValueError(f'gate threshold {threshold}: it must lie in (0, 1)')
+    thresholds = _thresholds(threshold, states, labels)
     if labels == 'experiment':
         stems = {path.stem for directory in data_dirs[experts[0]]
                  for path in Path(directory).glob('*.csv')}
@@ -286,11 +286,31 @@ def fit_gates(data_dirs, spec, pretreatment, settings, fallback, states=STATES,
     dataset = {name: [Path(directory).name for directory in directories]
                for name, directories in data_dirs.items()}
     fit = functools.partial(_fit_one, windows, spec=spec, experts=experts, fallback=fallback,
-                            threshold=threshold, settings=settings, cv_splits=cv_splits,
-                            random_state=random_state, n_jobs=n_jobs, dataset=dataset)
+                            settings=settings, cv_splits=cv_splits, random_state=random_state,
+                            n_jobs=n_jobs, dataset=dataset)
     if labels == 'setting':
-        return dict.fromkeys(states, fit(windows.labels(), mode=labels))
+        return dict.fromkeys(states, fit(windows.labels(), threshold=thresholds[states[0]],
+                                         mode=labels))
     # A state's own experiment is a few percent of the windows; unweighted, a gate sent
     # 30 % of the depth sweep's held-out windows to the joint expert, whose d on the
     # study's protocol is no better than a constant.
-    return {state: fit(windows.labels(state), mode=labels) for state in states}
+    return {state: fit(windows.labels(state), threshold=thresholds[state], mode=labels)
+            for state in states}
+
+
+def _thresholds(threshold, states, labels):
+    """Return ``{state: threshold}`` from :func:`fit_gates`' ``threshold``, checked."""
+    if isinstance(threshold, dict):
+        if labels != 'experiment':
+            raise ValueError("a threshold per state needs gate labels 'experiment' (a gate "
+                             f'per state), not {labels!r}')
+        if set(threshold) != set(states):
+            raise ValueError(f'gate thresholds must be given for exactly {list(states)}, got '
+                             f'{list(threshold)}')
+        thresholds = {state: threshold[state] for state in states}
+    else:
+        thresholds = dict.fromkeys(states, threshold)
+    for state, value in thresholds.items():
+        if not 0.0 < value < 1.0:
+            raise ValueError(f'gate threshold {value} for {state}: it must lie in (0, 1)')
+    return thresholds

@@ -225,6 +225,17 @@ def test_mix_writes_experiment_gates_with_their_threshold(mixture, tmp_path, cap
     assert set(gate.metrics['grouped_cv']['routed_to_own_expert']) == {'study', 'joint'}
     assert cli.main(arguments + ['--threshold', '1', '--out', str(tmp_path / 'bad')]) == 1
     assert 'must lie in (0, 1)' in capsys.readouterr().err
+    # A state's own threshold wins over the one for every gate, in either order.
+    assert cli.main(arguments + ['--cv-splits', '0', '--threshold', 'alpha=0.4', '--threshold',
+                                 '0.3', '--out', str(tmp_path / 'per_state')]) == 0
+    assert load_bundle(tmp_path / 'per_state').models['alpha'].gate.threshold == 0.4
+    for bad, message in ((['--threshold', 'd=0.4'], "STATE one of ['alpha']"),
+                         (['--threshold', 'alpha=high'], 'T a number'),
+                         (['--threshold', 'alpha=0'], 'for alpha: it must lie in (0, 1)'),
+                         (['--threshold', 'alpha=0.4', '--gate-labels', 'setting'],
+                          "a threshold per state needs gate labels 'experiment'")):
+        assert cli.main(arguments + bad + ['--out', str(tmp_path / 'bad')]) == 1
+        assert message in capsys.readouterr().err, bad
     swapped = ['mix', '--expert', f'joint={joint}', '--expert', f'study={study}',
                '--data', f'joint={joint_fresh}', '--data', f'study={study_fresh}',
                '--gate-labels', 'experiment', '--out', str(tmp_path / 'bad')]

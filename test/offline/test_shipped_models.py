@@ -19,6 +19,9 @@ from lateral_line_estimator.offline.estimator_bench import simulated_stream
 import pytest
 
 MODELS = Path(__file__).resolve().parents[2] / 'models'
+#: The shipped gates' thresholds other than 0.2 (models/README.md: d and phi gain on the
+#: other states' sweeps at 0.5 and lose nothing on their own).
+SHIPPED_THRESHOLDS = {'d': 0.5, 'phi': 0.5}
 
 
 def evaluated_on_fresh_data(models_dir, data_dir, capsys, *simulate_options):
@@ -71,7 +74,8 @@ def test_each_state_has_its_own_gate_that_keeps_its_own_experiment_with_the_stud
     gates = {state: model.gate for state, model in default_bundle.models.items()}
     assert len({id(gate) for gate in gates.values()}) == len(STATES)
     for state, gate in gates.items():
-        assert gate.threshold == 0.2 and gate.metrics['balanced'] is True, state
+        assert gate.threshold == SHIPPED_THRESHOLDS.get(state, 0.2), state
+        assert gate.metrics['balanced'] is True, state
         assert gate.hold_s == {}, state
         routed = gate.metrics['grouped_cv']['routed_to_own_expert']
         assert routed['study'] > 0.99, (state, routed)

@@ -1,0 +1,14 @@
+# Tuning sweep of the fin amplitude A (docs/formation.md, "Each gate's threshold"):
+# 0, 4, 8, 12, 16, 20, 24, 28 deg,
+# 10 s a value, after 6 s of still water; the other states nominal. Not a sample bag:
+# the gates' thresholds were chosen on recordings of it. Values in SI units.
+lead_in_s: 6.0
+steps:
+  - {duration_s: 10.0, A: 0.0}
+  - {duration_s: 10.0, A: 0.06981317007977318}
+  - {duration_s: 10.0, A: 0.13962634015954636}
+  - {duration_s: 10.0, A: 0.20943951023931956}
+  - {duration_s: 10.0, A: 0.2792526803190927}
+  - {duration_s: 10.0, A: 0.3490658503988659}
+  - {duration_s: 10.0, A: 0.4188790204786391}
+  - {duration_s: 10.0, A: 0.4886921905584123}
