@@ -14,6 +14,7 @@ in float32 against those rounded-down thresholds, so it takes the same branch as
 scikit-learn at every node, including inputs lying exactly on a threshold.
 """
 
+from collections import OrderedDict
 from typing import NamedTuple
 
 import numpy as np
@@ -30,6 +31,10 @@ _CHECK_EVERY = 3
 #: at similar depths, so the counting costs more than it saves (shipped depth-10
 #: bundle: 93 against 126 us per update; docs/forest.md).
 _UNCHECKED_DEPTH = 16
+#: Tree selections an evaluator keeps, the least recently used dropped first: a mixture
+#: bundle's estimator asked for 49 distinct subsets over the three sample bags, and a
+#: long formation run could ask for a few hundred (about 25 kB each).
+_SELECTIONS_KEPT = 64
 
 
 #: Layout of the evaluator's node record, in int32 words.
@@ -107,21 +112,24 @@ class LevelEvaluator:
         self.value = value[order]
         # Breadth first, tree t's root is record t.
         self.roots = np.arange(len(roots), dtype=np.int32)
-        self._selections = {}
+        self._selections = OrderedDict()
         self.every_forest = self.select(np.ones(self.n_forests, dtype=bool))
 
     def select(self, forests):
         """
         Return the :class:`TreeSelection` of the forests where the mask ``forests`` is True.
 
-        Selections are kept: a caller asks for the same few again and again.
+        The last :data:`_SELECTIONS_KEPT` are kept: a caller asks for the same few
+        again and again.
         """
         forests = np.asarray(forests, dtype=bool)
         if forests.shape != (self.n_forests,):
             raise ValueError(f'expected a ({self.n_forests},) forest mask, got shape '
                              f'{forests.shape}')
         key = forests.tobytes()
-        if key not in self._selections:
+        if key in self._selections:
+            self._selections.move_to_end(key)
+        else:
             chosen = np.flatnonzero(forests)
             counts = self.tree_counts[chosen]
             self._selections[key] = TreeSelection(
@@ -131,6 +139,8 @@ class LevelEvaluator:
                 tree_starts=np.cumsum(np.concatenate([[0], counts]))[:-1],
                 tree_counts=counts,
                 tree_forest=np.repeat(np.arange(len(chosen)), counts))
+            if len(self._selections) > _SELECTIONS_KEPT:
+                self._selections.popitem(last=False)
         return self._selections[key]
 
     def tree_values(self, inputs, selection=None):

@@ -197,6 +197,20 @@ def test_a_selection_is_built_once_and_reduces_per_forest(forests):
     np.testing.assert_array_equal(std, every_std[:, [0, 2]])
 
 
+def test_an_evaluator_keeps_only_its_recent_selections(forests, monkeypatch):
+    monkeypatch.setattr(forest_eval, '_SELECTIONS_KEPT', 3)
+    evaluator = forest_eval.LevelEvaluator([pack_sklearn(model) for model, _ in
+                                            forests.values()])
+    masks = [np.array([k == j for j in range(4)]) for k in range(4)]
+    first = [evaluator.select(mask) for mask in masks]
+    # The oldest was dropped and comes back rebuilt, equal; the most recent is kept.
+    assert evaluator.select(masks[3]) is first[3]
+    again = evaluator.select(masks[0])
+    assert again is not first[0]
+    for field in first[0]._fields:
+        np.testing.assert_array_equal(getattr(again, field), getattr(first[0], field))
+
+
 def test_shape_and_counts(forests):
     model, X = forests['capped']
     packed = pack_sklearn(model)
