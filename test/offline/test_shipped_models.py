@@ -19,9 +19,9 @@ from lateral_line_estimator.offline.estimator_bench import simulated_stream
 import pytest
 
 MODELS = Path(__file__).resolve().parents[2] / 'models'
-#: The shipped gates' thresholds other than 0.2 (models/README.md: d and phi gain on the
-#: other states' sweeps at 0.5 and lose nothing on their own).
-SHIPPED_THRESHOLDS = {'d': 0.5, 'phi': 0.5}
+#: The shipped gates' thresholds other than 0.2 (docs/formation.md, "Each gate's
+#: threshold": there d and phi gain on the other states' sweeps, losing nothing on their own).
+SHIPPED_THRESHOLDS = {'d': 0.5, 'phi': 0.35}
 
 
 def evaluated_on_fresh_data(models_dir, data_dir, capsys, *simulate_options):

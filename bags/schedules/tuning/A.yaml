@@ -1,4 +1,5 @@
-# Tuning sweep of the fin amplitude A (docs/formation.md, "Each gate's threshold"):
+# Tuning sweep of the fin amplitude A over every other study grid value
+# (docs/formation.md, "Each gate's threshold"):
 # 0, 4, 8, 12, 16, 20, 24, 28 deg,
 # 10 s a value, after 6 s of still water; the other states nominal. Not a sample bag:
 # the gates' thresholds were chosen on recordings of it. Values in SI units.

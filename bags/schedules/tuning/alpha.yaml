@@ -1,4 +1,5 @@
-# Tuning sweep of the relative yaw alpha (docs/formation.md, "Each gate's threshold"):
+# Tuning sweep of the relative yaw alpha over every other study grid value
+# (docs/formation.md, "Each gate's threshold"):
 # -90, -70, -50, -30, -10, 10, 30, 50, 70, 90 deg,
 # 10 s a value, after 6 s of still water; the other states nominal. Not a sample bag:
 # the gates' thresholds were chosen on recordings of it. Values in SI units.

@@ -1,4 +1,5 @@
-# Tuning sweep of the tail-beat frequency f (docs/formation.md, "Each gate's threshold"):
+# Tuning sweep of the tail-beat frequency f over every other study grid value
+# (docs/formation.md, "Each gate's threshold"):
 # 0.5, 0.6, 0.7, 0.8, 0.9, 1 Hz,
 # 10 s a value, after 6 s of still water; the other states nominal. Not a sample bag:
 # the gates' thresholds were chosen on recordings of it. Values in SI units.

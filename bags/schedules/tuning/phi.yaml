@@ -1,4 +1,5 @@
-# Tuning sweep of the fin offset phi (docs/formation.md, "Each gate's threshold"):
+# Tuning sweep of the fin offset phi over every other study grid value
+# (docs/formation.md, "Each gate's threshold"):
 # -30, -20, -10, 0, 10, 20, 30 deg,
 # 10 s a value, after 6 s of still water; the other states nominal. Not a sample bag:
 # the gates' thresholds were chosen on recordings of it. Values in SI units.
