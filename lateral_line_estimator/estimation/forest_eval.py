@@ -134,8 +134,7 @@ class LevelEvaluator:
             counts = self.tree_counts[chosen]
             self._selections[key] = TreeSelection(
                 forests=chosen,
-                roots=np.concatenate([self.roots[start:start + count] for start, count in
-                                      zip(self.tree_starts[chosen], counts)] or [self.roots[:0]]),
+                roots=self.roots[np.repeat(forests, self.tree_counts)],
                 tree_starts=np.cumsum(np.concatenate([[0], counts]))[:-1],
                 tree_counts=counts,
                 tree_forest=np.repeat(np.arange(len(chosen)), counts))
