@@ -61,7 +61,7 @@ def _hold_times(texts, experts):
     return hold_s
 
 
-def _thresholds(texts, states):
+def _parse_thresholds(texts, states):
     """
     Return the gate threshold: one float, or ``{state: float}`` if a value names a state.
 
@@ -149,7 +149,7 @@ def run(args):
     states = tuple(first.models)
     gates = fit_gates({name: data_dirs[name] for name in experts}, spec, first.pretreatment,
                       settings, args.fallback or next(iter(experts)), states=states,
-                      labels=args.gate_labels, threshold=_thresholds(args.threshold, states),
+                      labels=args.gate_labels, threshold=_parse_thresholds(args.threshold, states),
                       cv_splits=args.cv_splits,
                       random_state=args.seed, n_jobs=args.n_jobs)
     # One shared gate stays one object, so that it is written and evaluated once.
