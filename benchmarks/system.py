@@ -20,8 +20,11 @@ board is the real ``virtual_stm32``; its ``--send-log`` gives every frame's sequ
 number and the system time its bytes were written. An estimate carries its frame's
 stamp, which the driver derives from the board's MCU clock (``mcu_time + the smallest
 latency seen``), so ``round((stamp - board start) / period)`` is the frame's index
-whatever the delivery jitter. Frames dropped are frames
-the board sent in the measuring window whose estimate never arrived. CPU per node is
+whatever the delivery jitter. Frames dropped are frames the board sent in the measuring
+window that no estimate accounts for: at the bundle's rate every frame has its own; at
+a whole multiple k of it the estimator averages each k frames into one sample
+(docs/estimator.md, "A board faster than the bundle"), so an estimate arrives for every
+k-th frame, and each frame more than k between two estimates counts as dropped. CPU per node is
 user + system time (psutil) over the window, as a share of one core; RSS is sampled
 every second, and the soak (``--minutes N`` at ``--soak-rate-hz``) fits a line to the
 RSS after its first minute to give the growth per hour.
@@ -32,9 +35,8 @@ dropped and a p99 latency of at most 5 ms, judged only when the host's own timer
 p99 is at most 1 ms; RSS growth under 5 MB per hour. Before the runs it measures that
 jitter: how late a bare Python loop wakes from sleeps to 100 Hz deadlines, the floor
 under any latency figure of processes on this machine. The bundle is trained at 50 Hz:
-at other rates the estimator flags every state ``WRONG_RATE`` but does nearly the same
-work per frame (features and forests still run; the update took 0.77 ms against 0.81 ms
-back to back here), which is what is measured here.
+at 100 and 200 Hz the estimator averages each 2 or 4 frames into one sample and
+estimates once per 20 ms, as it would on a robot whose board runs at those rates.
 
 For the CPU goals' rates it also measures what this host adds to any per-frame work:
 the estimator's own update (the package's ``OnlineEstimator``, in this process, no ROS)
@@ -109,12 +111,13 @@ def unwrap_seq(seq):
     return seq[0] + np.concatenate(([0], np.cumsum(steps)))
 
 
-def frame_figures(sends, poses, rate_hz, start_ns, end_ns):
+def frame_figures(sends, poses, rate_hz, start_ns, end_ns, frames_per_estimate=1):
     """
     Return the frame counts and latencies (ms) of the frames sent in [start_ns, end_ns).
 
     ``sends`` rows (seq, send ns) from the board, ``poses`` rows (receive ns, stamp ns)
-    of the estimates.
+    of the estimates, ``frames_per_estimate`` the frames the estimator averages into one
+    sample (:func:`frames_per_estimate`).
     """
     index = unwrap_seq(sends[:, 0])
     sent_ns = sends[:, 1]
@@ -131,7 +134,7 @@ def frame_figures(sends, poses, rate_hz, start_ns, end_ns):
     # happens only when the board (or the driver) falls that far behind real time.
     matched = (index[position] == pose_index) & (latency_ms >= 0)
     window = index[in_window]
-    received = np.isin(window, pose_index[matched])
+    dropped = uncovered_frames(window, pose_index[matched], frames_per_estimate)
     in_window_matched = matched & in_window[position]
     latency_ms = latency_ms[in_window_matched]
     board_late_ms = (sent_ns[in_window] - board_start_ns - index[in_window] * period_ns) * 1e-6
@@ -141,14 +144,37 @@ def frame_figures(sends, poses, rate_hz, start_ns, end_ns):
 
     return {
         'frames_sent': int(len(window)),
-        'frames_received': int(received.sum()),
-        'frames_dropped': int((~received).sum()),
+        'frames_received': int(len(window) - dropped),
+        'frames_dropped': int(dropped),
         'estimates_unmatched': int((~matched).sum()),
         'latency_median_ms': percentile(latency_ms, 50),
         'latency_p99_ms': percentile(latency_ms, 99),
         'latency_max_ms': percentile(latency_ms, 100),
         'board_late_p99_ms': percentile(board_late_ms, 99),
     }
+
+
+def uncovered_frames(window, estimated, frames_per_estimate):
+    """
+    Return how many frames of ``window`` (consecutive indices) no estimate accounts for.
+
+    ``estimated`` the indices of the frames whose estimate arrived. Between two estimates
+    (and the window's edges) ``frames_per_estimate`` frames are expected; each one more
+    is a frame dropped. With one frame per estimate, the frames without an estimate.
+    """
+    if len(window) == 0:
+        return 0
+    estimated = np.unique(estimated)
+    inside = estimated[(estimated >= window[0]) & (estimated <= window[-1])]
+    marks = np.concatenate(([window[0] - 1], inside, [window[-1] + 1]))
+    return int(np.maximum(np.diff(marks) - frames_per_estimate, 0).sum())
+
+
+def frames_per_estimate(rate_hz, bundle_rate_hz):
+    """Return the frames the estimator averages into one sample at ``rate_hz`` (1 or k)."""
+    from lateral_line_estimator.estimation.decimation import whole_multiple
+
+    return max(whole_multiple(rate_hz / bundle_rate_hz), 1)
 
 
 def sample_processes(stack):
@@ -173,10 +199,12 @@ def growth_mb_per_h(times_s, rss):
     return float(np.polyfit(times_s, rss, 1)[0] * 3600.0)
 
 
-def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0,
+def run_rate(rate_hz, seconds, bundle, domain_id, work_dir, soak_skip_s=0.0,
              confine=None, board_state=DEFAULT_BOARD_STATE):
     """
     Run one follower at ``rate_hz`` for ``seconds`` of measurement; return its figures.
+
+    ``bundle`` the loaded model bundle the estimator runs.
 
     ``confine({node name: pid})``, when given, is called once the nodes run (before the
     board starts): the Pi-class run's pinning and quota. ``board_state`` is the relative
@@ -188,7 +216,7 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0,
 
     namespace = f'/bench_{uuid.uuid4().hex[:8]}'
     poses = []
-    stack = FollowerStack(namespace, work_dir, domain_id, models_dir)
+    stack = FollowerStack(namespace, work_dir, domain_id, bundle.path)
     estimates = []
     monitor = EstimateMonitor([namespace],
                               on_states=lambda *_: estimates.append(None),
@@ -233,7 +261,8 @@ def run_rate(rate_hz, seconds, models_dir, domain_id, work_dir, soak_skip_s=0.0,
         monitor.close()
     poses = np.array(poses, dtype=np.int64).reshape(-1, 2)
     figures = frame_figures(read_send_log(send_log), poses, rate_hz, start_ns,
-                            end_ns - int(IN_FLIGHT_S * 1e9))
+                            end_ns - int(IN_FLIGHT_S * 1e9),
+                            frames_per_estimate(rate_hz, bundle.pretreatment.rate_hz))
     keep = np.array(rss_times) >= soak_skip_s
     rss = {name: np.array([row[name] for row in rss_rows]) for name in PROCESSES}
     return {
@@ -558,7 +587,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory(prefix='lateral_line_bench_') as work_dir:
         for rate_hz in args.rates:
             print(f'{rate_hz:g} Hz for {args.seconds:g} s ...', flush=True)
-            results.append(run_rate(rate_hz, args.seconds, bundle.path, args.domain_id,
+            results.append(run_rate(rate_hz, args.seconds, bundle, args.domain_id,
                                     Path(work_dir) / f'rate_{rate_hz:g}',
                                     board_state=board_state))
         if args.pi_class:
@@ -569,14 +598,14 @@ def main(argv=None):
             else:
                 print(f'Pi-class: {args.pi_rate_hz:g} Hz for {args.seconds:g} s ...', flush=True)
                 try:
-                    pi_row = run_rate(args.pi_rate_hz, args.seconds, bundle.path,
+                    pi_row = run_rate(args.pi_rate_hz, args.seconds, bundle,
                                       args.domain_id, Path(work_dir) / 'pi_class',
                                       confine=quota.confine, board_state=board_state)
                 finally:
                     quota.close()
         if args.minutes > 0:
             print(f'soak: {args.soak_rate_hz:g} Hz for {args.minutes:g} min ...', flush=True)
-            soak = run_rate(args.soak_rate_hz, 60.0 * args.minutes, bundle.path,
+            soak = run_rate(args.soak_rate_hz, 60.0 * args.minutes, bundle,
                             args.domain_id, Path(work_dir) / 'soak', soak_skip_s=60.0,
                             board_state=board_state)
     print_table(results + ([pi_row] if pi_row else []) + ([soak] if soak else []))

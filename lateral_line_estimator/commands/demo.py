@@ -20,6 +20,7 @@ import time
 import uuid
 
 from lateral_line_estimator.estimation.bundle import load_bundle
+from lateral_line_estimator.estimation.decimation import whole_multiple
 from lateral_line_estimator.estimation.sample_rate import RATE_TOLERANCE
 from lateral_line_estimator.layout import STATE_SPECS, STATES
 from lateral_line_estimator.offline.stack import (default_params_file, FollowerStack,
@@ -50,8 +51,9 @@ def register(subparsers):
                         help="model bundle directory; None: the estimator's default, the "
                              'shipped models/')
     parser.add_argument('--rate-hz', type=float, default=50.0,
-                        help="board frame rate, Hz; other than the bundle's (50 Hz), the "
-                             'estimator flags every state WRONG_RATE')
+                        help="board frame rate, Hz; a whole multiple of the bundle's (50 Hz) "
+                             'is averaged to it, at any other rate the estimator flags '
+                             'every state WRONG_RATE')
     parser.add_argument('--schedule', type=Path, default=default_schedule_file(),
                         help='flume session YAML (lateral_line_estimator/sim/schedule.py)')
     parser.add_argument('--params-file', type=Path, default=default_params_file(),
@@ -202,11 +204,15 @@ def run(args):
     schedule = Schedule.from_yaml(args.schedule)
     duration_s = schedule.duration_s if args.duration_s is None else args.duration_s
     states = [state for state in STATES if state in bundle.models]
-    if args.rate_hz != bundle.pretreatment.rate_hz:
+    multiple = whole_multiple(args.rate_hz / bundle.pretreatment.rate_hz)
+    if multiple > 1:
+        print(f'the bundle was trained at {bundle.pretreatment.rate_hz:g} Hz: the estimator '
+              f'averages every {multiple} frames into one sample', flush=True)
+    elif args.rate_hz != bundle.pretreatment.rate_hz:
         print(f'warning: the bundle was trained at {bundle.pretreatment.rate_hz:g} Hz; at '
               f'{args.rate_hz:g} Hz its smoothing and windows mean other things, and the '
               'estimator flags every state WRONG_RATE when the rates differ by more than '
-              f'{100 * RATE_TOLERANCE:g} %', flush=True)
+              f'{100 * RATE_TOLERANCE:g} % (a whole multiple is averaged to it)', flush=True)
     scoreboard = Scoreboard(Truth(schedule), states, args.settle_s)
     namespace = f'/demo_{uuid.uuid4().hex[:8]}'
     # The monitor below joins the same local domain as the children.

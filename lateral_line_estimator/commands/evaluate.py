@@ -146,10 +146,10 @@ def evaluate_bag_command(bundle, args):
               'lead-in', file=sys.stderr)
     wrong_rate = wrong_rate_frames(estimates)
     if wrong_rate:
-        span_s = (estimates.stamp_ns[-1] - estimates.stamp_ns[0]) * 1e-9
         print(f'warning: {wrong_rate} frames flagged WRONG_RATE: the bag holds '
-              f'{(len(estimates.stamp_ns) - 1) / span_s:.1f} frames/s, the bundle was trained '
-              f'at {bundle.pretreatment.rate_hz:g} Hz', file=sys.stderr)
+              f'{estimates.frame_rate_hz:.1f} frames/s, the bundle was trained at '
+              f'{bundle.pretreatment.rate_hz:g} Hz (a whole multiple of it would be '
+              'averaged to it)', file=sys.stderr)
     if args.json:
         json.dump(json_safe(results), sys.stdout)
         sys.stdout.write('\n')

@@ -21,6 +21,7 @@ import math
 import statistics
 
 from lateral_line_estimator.estimation.bundle import feature_limits
+from lateral_line_estimator.estimation.decimation import FrameDecimator
 from lateral_line_estimator.estimation.features import StreamFeatures
 from lateral_line_estimator.estimation.forest import ForestSet
 from lateral_line_estimator.estimation.frame_sync import SensorFrame
@@ -255,6 +256,11 @@ class OnlineEstimator:
     :attr:`filled_samples`; a state whose window (its features' window, at least the
     smoothing window) holds more than ``max_filled_fraction`` filled samples is flagged
     ``LOST_FRAMES``.
+
+    A stream at a whole multiple of the bundle's rate (a board at 100 or 200 Hz for a
+    50 Hz bundle) is averaged to the bundle's rate first, frame by frame as it comes
+    (:class:`~lateral_line_estimator.estimation.decimation.FrameDecimator`): only the
+    frame that closes each bundle period's block returns an estimate, the others None.
     """
 
     def __init__(self, bundle, states=None, aggregation=DEFAULTS.aggregation,
@@ -358,6 +364,8 @@ class OnlineEstimator:
         self.gaps = 0
         self._last_stamp_ns = None
         self._period_ns = 1e9 / settings.rate_hz
+        #: Averages a faster stream's frames to the bundle's rate, before anything else.
+        self.decimator = FrameDecimator(settings.rate_hz, max_gap_s)
         #: The stream's sample rate from its stamps, against the bundle's.
         self.sample_rate = SampleRateCheck(settings.rate_hz)
         # Per state: the samples its estimate rests on, and how many may be filled in.
@@ -435,7 +443,14 @@ class OnlineEstimator:
             self.states, Estimate(math.nan, math.nan, EstimateFlag.NO_FRAMES)))
 
     def update(self, frame):
-        """Take one :class:`SensorFrame` and return the :class:`EstimateSet` for its stamp."""
+        """
+        Take one :class:`SensorFrame` and return the :class:`EstimateSet` for its stamp.
+
+        None for a frame of a faster stream that the next one is averaged with.
+        """
+        frame = self.decimator.push(frame)
+        if frame is None:
+            return None
         if self._last_stamp_ns is not None:
             gap_ns = frame.stamp_ns - self._last_stamp_ns
             # A jump back as long is a new stream (a looped bag, a stepped clock).

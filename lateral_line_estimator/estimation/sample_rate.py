@@ -2,12 +2,13 @@
 The stream's sample rate, measured from its stamps, against the bundle's.
 
 The pretreatment and the features count samples: a window of 4 s is 200 samples at the
-bundle's 50 Hz. A board that sends frames at another rate (firmware set to 100 Hz, a
-simulator started with ``--rate-hz 100``) would squeeze or stretch every window in
-time, and the forests would answer with confident, wrong values: at 100 Hz the demo's
-f read 0.68 Hz for 0.80, all of it published as valid. So the estimator measures the
-rate from the stamps and flags every state ``WRONG_RATE`` while it differs from the
-bundle's by more than :data:`RATE_TOLERANCE`.
+bundle's 50 Hz. A board that sends frames at another rate (firmware set to 60 Hz, a
+simulator started with ``--rate-hz 60``) would squeeze or stretch every window in
+time, and the forests would answer with confident, wrong values: at 100 Hz, before such
+a stream was averaged to 50 Hz (``estimation/decimation.py``), the demo's f read 0.68 Hz
+for 0.80, all of it published as valid. So the estimator measures the rate of the
+samples its windows get from the stamps and flags every state ``WRONG_RATE`` while it
+differs from the bundle's by more than :data:`RATE_TOLERANCE`.
 
 The samples counted are the frames plus those filled in for lost frames (a gap of n
 periods brings n samples), so lost frames do not make a 50 Hz stream look slow; a slow

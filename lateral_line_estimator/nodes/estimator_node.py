@@ -224,6 +224,8 @@ class EstimatorNode(Node):
             except Exception as error:  # noqa: B902 - no frame may stop the estimates
                 self._update_failed(error, frame.stamp_ns)
                 continue
+            if estimate_set is None:  # averaged with the frames to come (a faster board)
+                continue
             self._latencies_s.append(time.perf_counter() - start)
             self._latest = estimate_set
             self._last_flagged = self._latest.flagged()
@@ -285,8 +287,8 @@ class EstimatorNode(Node):
         elif rate.wrong:
             level, summary = 'ERROR', (
                 f'frames arrive at {rate.measured_hz:.1f} Hz, the bundle was trained at '
-                f'{rate.rate_hz:g} Hz: every state WRONG_RATE (set the board to that rate, '
-                'or train a bundle at this one)')
+                f'{rate.rate_hz:g} Hz: every state WRONG_RATE (set the board to that rate '
+                'or a whole multiple of it, or train a bundle at this one)')
         elif new_restarts:
             level, summary = 'WARN', (f'the stream restarted {new_restarts} time(s) since the '
                                       'last report: its stamps jumped back')
@@ -309,6 +311,7 @@ class EstimatorNode(Node):
             'stream_restarts': counts.stream_restarts,
             'sample_rate_hz': rate.measured_hz if math.isfinite(rate.measured_hz) else 'n/a',
             'samples_filled': self.estimator.filled_samples,
+            'frames_merged': self.estimator.decimator.merged_frames,
             'imu_withheld': self.estimator.imu_withheld,
             'sensors_withheld': ' '.join(self.sync.withheld_sensors) or 'none',
             'update_latency_median_ms': statistics.median(latencies_ms) if latencies_ms

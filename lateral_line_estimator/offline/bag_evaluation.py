@@ -43,18 +43,22 @@ WARM_UP_FLAGS = EstimateFlag.NOT_TARED | EstimateFlag.TARING | EstimateFlag.WARM
 @dataclass(frozen=True)
 class BagEstimates:
     """
-    The estimator's output over a bag, one row per synchronised frame.
+    The estimator's output over a bag, one row per estimate.
 
-    ``stamp_ns`` (n,) frame stamps; ``values``/``stds`` {state: (n,)} in SI units, NaN
-    where no estimate was made; ``flags`` {state: (n,) int} the :class:`EstimateFlag`
-    values (0 = valid); ``truth`` (n, 7) true states in ``layout.STATES`` order and
-    ``flow_on`` (n,) bool, or both None for a bag without ground truth (rows without a
-    truth message hold NaN and False); ``sync_counts`` the synchroniser's counts;
-    ``settle_frames`` {state: frames after the flow starts whose windows still reach
-    into still water}; ``experts`` {state: (n,) str}, with a mixture bundle the expert
-    that answered each frame ('' where none did), else None; ``input_topics`` the input
-    the frames came from ('frame' or 'sensors') and ``bad_frame_messages`` the messages
-    on the frame topic that were no frame record (skipped, as the node does).
+    A row per synchronised frame, or per block of frames where the bag's rate is a whole
+    multiple of the bundle's (averaged to it: ``estimation/decimation.py``), stamped like
+    the block's last frame. ``stamp_ns`` (n,) the rows' stamps; ``values``/``stds`` {state:
+    (n,)} in SI units, NaN where no estimate was made; ``flags`` {state: (n,) int} the
+    :class:`EstimateFlag` values (0 = valid); ``truth`` (n, 7) true states in
+    ``layout.STATES`` order and ``flow_on`` (n,) bool, or both None for a bag without ground
+    truth (rows without a truth message hold NaN and False); ``sync_counts`` the
+    synchroniser's counts; ``settle_frames`` {state: frames after the flow starts whose
+    windows still reach into still water}; ``experts`` {state: (n,) str}, with a mixture
+    bundle the expert that answered each frame ('' where none did), else None;
+    ``input_topics`` the input the frames came from ('frame' or 'sensors') and
+    ``bad_frame_messages`` the messages on the frame topic that were no frame record
+    (skipped, as the node does); ``frame_rate_hz`` the synchronised frames' rate from their
+    stamps (NaN for fewer than two).
     """
 
     bag: str
@@ -70,6 +74,7 @@ class BagEstimates:
     experts: dict = None
     input_topics: str = 'sensors'
     bad_frame_messages: int = 0
+    frame_rate_hz: float = math.nan
 
     @property
     def time_s(self):
@@ -161,11 +166,15 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
     all of the bundle's), as the estimator node would run with them.
     """
     estimator = OnlineEstimator(bundle, **settings.estimator_options())
-    results, experts = [], []
+    results, experts, frame_stamps_ns = [], [], []
     with BagReader(bag_path, namespace) as bag:
         frames = BagFrames(bag, settings)
         for frame in frames:
-            results.append(estimator.update(frame))
+            frame_stamps_ns.append(frame.stamp_ns)
+            result = estimator.update(frame)
+            if result is None:  # averaged with the frames to come (a faster stream)
+                continue
+            results.append(result)
             experts.append([estimator.experts[state] or '' for state in estimator.states])
         resolved_namespace = bag.namespace
     stamps = np.array([result.stamp_ns for result in results], dtype=np.int64)
@@ -183,7 +192,14 @@ def estimate_bag(bundle, bag_path, namespace=None, settings=DEFAULTS):
             estimator.settings.rate_hz) + estimator.aggregation_samples for s in chosen},
         experts=None if not bundle.is_mixture else dict(zip(
             chosen, np.array(experts, dtype=str).reshape(len(results), len(chosen)).T)),
-        input_topics=frames.input_topics, bad_frame_messages=frames.bad_frame_messages)
+        input_topics=frames.input_topics, bad_frame_messages=frames.bad_frame_messages,
+        frame_rate_hz=_rate_hz(frame_stamps_ns))
+
+
+def _rate_hz(stamps_ns):
+    """Return the rate (Hz) of stamps (ns) in order, NaN for fewer than two or no span."""
+    span_ns = stamps_ns[-1] - stamps_ns[0] if len(stamps_ns) > 1 else 0
+    return (len(stamps_ns) - 1) / (span_ns * 1e-9) if span_ns > 0 else math.nan
 
 
 def _since_flow_start(flow_on):

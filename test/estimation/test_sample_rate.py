@@ -55,10 +55,11 @@ def test_no_verdict_before_enough_samples_and_none_after_a_reset():
 def test_the_estimator_flags_every_state_while_the_frames_come_at_another_rate(small_bundle):
     bundle = load_bundle(small_bundle)
     frames = frames_of(simulate(NOMINAL.replace(f=0.7), 400, seed=11))
-    fast = [dataclasses.replace(frame, stamp_ns=frame.stamp_ns // 2) for frame in frames]
+    # 60 Hz: no whole multiple of the bundle's 50 Hz, which would be averaged to it.
+    fast = [dataclasses.replace(frame, stamp_ns=frame.stamp_ns * 5 // 6) for frame in frames]
     estimator = OnlineEstimator(bundle)
     results = [estimator.update(frame) for frame in fast]
-    assert estimator.sample_rate.measured_hz == pytest.approx(100.0)
+    assert estimator.sample_rate.measured_hz == pytest.approx(60.0)
     last = results[-1].estimates
     assert all(estimate.flags & EstimateFlag.WRONG_RATE and math.isnan(estimate.value)
                for estimate in last.values())

@@ -1,19 +1,12 @@
 """tools/import_graph.py over the package: no import circle, every layer on its side."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
-
-TOOL = Path(__file__).resolve().parents[2] / 'tools' / 'import_graph.py'
+from support.scripts import load_script
 
 
 @pytest.fixture(scope='module')
 def import_graph():
-    spec = importlib.util.spec_from_file_location('import_graph', TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script('tools/import_graph.py')
 
 
 def test_the_package_keeps_every_rule(import_graph):

@@ -159,7 +159,7 @@ def test_estimates_every_frame_near_the_truth_and_retares_on_request(graph, smal
     assert 'still' in future.result().message
     before = len(collector.states)
     second = StreamPublisher(side_node(graph, 'board2'),
-                             simulate(NOMINAL.replace(alpha=YAW), 30, seed=32), 100.0,
+                             simulate(NOMINAL.replace(alpha=YAW), 30, seed=32), 50.0,
                              input_topics)
     assert wait_for(lambda: second.matched())
     second.start()

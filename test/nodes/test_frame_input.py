@@ -236,22 +236,41 @@ def test_an_update_that_raises_costs_its_frame_and_is_counted_and_reported(graph
                in status.message for status in reports)
 
 
-def test_frames_at_another_rate_than_the_bundles_are_flagged_and_reported(graph, small_bundle):
+def publish_still_frames(graph, small_bundle, interval_ns, count=60):
+    """Start an estimator; publish ``count`` still-water frames stamped ``interval_ns`` apart."""
     node, collector, board, publisher = estimator_with_a_frame_publisher(graph, small_bundle)
     frame = FrameMessage('lateral_line/array')
     start_ns = board.get_clock().now().nanoseconds
-    # Stamps 10 ms apart: a board at 100 Hz, the bundle trained at 50 Hz.
-    for i in range(60):
-        publisher.publish(frame.serialized(start_ns + i * 10_000_000,
+    for i in range(count):
+        publisher.publish(frame.serialized(start_ns + i * interval_ns,
                                            [101325.0 + k for k in range(9)], [True] * 9,
                                            (0.0, 0.0, 9.81), (0.0, 0.0, 0.0), True))
         time.sleep(0.02)  # the wall clock's pace does not matter, the stamps' does
+    return node, collector
+
+
+def test_frames_at_another_rate_than_the_bundles_are_flagged_and_reported(graph, small_bundle):
+    # A board at 60 Hz, the bundle trained at 50 Hz (a whole multiple of that would be
+    # averaged to it: the next test).
+    node, collector = publish_still_frames(graph, small_bundle, 16_666_667)
     assert wait_for(lambda: len(frame_estimates(node, collector)) == 60)
     last = decode_relative_estimates(frame_estimates(node, collector)[-1])
     assert all(last[state][2] & EstimateFlag.WRONG_RATE.value for state in node.estimator.states)
     assert wait_for(lambda: float(collector.estimator_values().get('sample_rate_hz', 'nan'))
-                    == pytest.approx(100.0))
+                    == pytest.approx(60.0, rel=1e-6))
     reports = [status for array in collector.diagnostics for status in array.status
                if status.name.endswith('estimator')]
     assert any(status.level == DiagnosticStatus.ERROR and 'WRONG_RATE' in status.message
                for status in reports)
+
+
+def test_frames_at_twice_the_bundles_rate_are_averaged_to_it(graph, small_bundle):
+    # A board at 100 Hz: each pair of frames is one 50 Hz sample.
+    node, collector = publish_still_frames(graph, small_bundle, 10_000_000)
+    # The first frame alone, then frames 2, 4, ... 58 closing a pair (59 stays open).
+    assert wait_for(lambda: len(frame_estimates(node, collector)) == 30)
+    decoded = map(decode_relative_estimates, frame_estimates(node, collector))
+    assert not any(flags & EstimateFlag.WRONG_RATE.value
+                   for estimate in decoded for _, _, flags in estimate.values())
+    assert wait_for(lambda: collector.estimator_values().get('frames_merged') == '29')
+    assert float(collector.estimator_values()['sample_rate_hz']) == pytest.approx(50.0)

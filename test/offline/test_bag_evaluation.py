@@ -259,9 +259,24 @@ def test_a_message_on_the_frame_topic_that_is_no_frame_record_is_counted_and_ski
 def test_a_bag_at_another_rate_than_the_bundles_is_flagged_and_said(tmp_path, capsys, bundle):
     fast = tmp_path / 'fast'
     record_bag(fast, Schedule.steady(NOMINAL.replace(alpha=0.2), 2.0, lead_in_s=2.0),
-               RecordSettings(rate_hz=2 * RATE_HZ))
+               RecordSettings(rate_hz=1.2 * RATE_HZ))
     result = estimate_bag(bundle, fast)
     assert wrong_rate_frames(result) == len(result.stamp_ns) - PROTOCOL.tare_samples
+    assert result.frame_rate_hz == pytest.approx(1.2 * RATE_HZ)
     assert cli.main(['evaluate', '--models', str(bundle.path), '--bag', str(fast)]) == 0
-    assert (f'frames flagged WRONG_RATE: the bag holds {2 * RATE_HZ:.1f} frames/s'
+    assert (f'frames flagged WRONG_RATE: the bag holds {1.2 * RATE_HZ:.1f} frames/s'
             in capsys.readouterr().err)
+
+
+def test_a_bag_at_twice_the_bundles_rate_is_averaged_to_it(tmp_path, bundle):
+    fast = tmp_path / 'fast'
+    record_bag(fast, Schedule.steady(NOMINAL.replace(alpha=0.2), 10.0, lead_in_s=2.0),
+               RecordSettings(rate_hz=2 * RATE_HZ))
+    result = estimate_bag(bundle, fast)
+    assert wrong_rate_frames(result) == 0
+    assert result.frame_rate_hz == pytest.approx(2 * RATE_HZ)
+    # One row per bundle period: every other frame closes a block.
+    steps = np.diff(result.stamp_ns)
+    assert steps.tolist() == [round(1e9 / RATE_HZ)] * len(steps)
+    alpha = bag_metrics(result)['alpha']
+    assert alpha['n'] > 100 and alpha['mae'] < 8 * DEG

@@ -1,18 +1,11 @@
 """tools/d_information_limit.py: the d ceiling study runs on simulated datasets and scores."""
 
-import importlib.util
-from pathlib import Path
-
 from lateral_line_estimator.cli import main as cli_main
-
-_TOOL = Path(__file__).resolve().parents[2] / 'tools' / 'd_information_limit.py'
+from support.scripts import load_script
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location('d_information_limit', _TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script('tools/d_information_limit.py')
 
 
 def _simulate(out, recordings, seed):
