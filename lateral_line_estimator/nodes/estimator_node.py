@@ -147,7 +147,9 @@ class EstimatorNode(Node):
         self.get_logger().info(
             f'estimating {list(self.estimator.states)} with bundle {self.bundle.path}'
             f'{" (trained on simulated data)" if self.bundle.simulated else ""}; '
-            f'taring over {self.estimator.settings.tare_samples} frames: keep the water still')
+            f'taring over {self.estimator.settings.tare_samples} samples '
+            f'({self.estimator.settings.tare_samples / self.estimator.settings.rate_hz:.1f} s): '
+            'keep the water still')
 
     def _declare_parameters(self):
         """
@@ -260,7 +262,7 @@ class EstimatorNode(Node):
         self.estimator.request_tare()
         samples = self.estimator.settings.tare_samples
         response.success = True
-        response.message = (f'taring over the next {samples} frames '
+        response.message = (f'taring over the next {samples} samples '
                             f'({samples / self.estimator.settings.rate_hz:.1f} s): the water '
                             'must be still; estimates are invalid until it is done')
         self.get_logger().info(response.message)
