@@ -361,35 +361,41 @@ def timer_jitter(seconds=10.0, period_s=0.01):
 
 def paced_update(bundle, rate_hz, updates=250):
     """
-    Return the estimator's own update CPU (ms per call): back to back and paced.
+    Return the estimator's own update CPU: per estimate back to back and paced, and in all.
 
-    The package's ``OnlineEstimator`` on a simulated stream, in this process, no ROS:
-    ``back_to_back_ms`` is the median thread CPU of one update called in a loop (what
-    ``lateral-line bench`` reports), ``paced_ms`` the median when each call waits for
-    its deadline at ``rate_hz``, as the node's do. The same work costs more paced on a
-    host whose idle core comes back cold; the difference is this host's share of the
-    node's CPU per frame.
+    The package's ``OnlineEstimator`` on a stream simulated at ``rate_hz``, in this
+    process, no ROS, ``updates`` estimates timed: ``back_to_back_ms`` is the median
+    thread CPU of an update that returns an estimate, called in a loop (what
+    ``lateral-line bench`` reports), ``paced_ms`` the same when each frame waits for its
+    deadline at ``rate_hz``, as the node's do, and ``paced_percent`` the CPU of every
+    update of that paced run (the frames averaged into a later one's included) as a
+    share of one core. The same work costs more paced on a host whose idle core comes
+    back cold; the difference is this host's share of the node's CPU per frame.
     """
     from lateral_line_estimator.estimation.estimator import OnlineEstimator
     from lateral_line_estimator.offline.estimator_bench import simulated_stream
     from threadpoolctl import threadpool_limits
 
-    frames, _ = simulated_stream(bundle, 2 * updates / bundle.pretreatment.rate_hz + 10)
+    timed = updates * frames_per_estimate(rate_hz, bundle.pretreatment.rate_hz)
+    frames, _ = simulated_stream(bundle, 2 * updates / bundle.pretreatment.rate_hz + 10,
+                                 rate_hz=rate_hz)
     figures = {}
     with threadpool_limits(limits=1):
         for name, period_s in (('back_to_back_ms', 0.0), ('paced_ms', 1.0 / rate_hz)):
             estimator = OnlineEstimator(bundle)
-            for frame in frames[:-updates]:
+            for frame in frames[:-timed]:
                 estimator.update(frame)
-            cpu, start = [], time.monotonic()
-            for index, frame in enumerate(frames[-updates:], 1):
+            cpu, estimated, start = [], [], time.monotonic()
+            for index, frame in enumerate(frames[-timed:], 1):
                 before = time.thread_time()
-                estimator.update(frame)
+                estimated.append(estimator.update(frame) is not None)
                 cpu.append(time.thread_time() - before)
                 delay = start + index * period_s - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-            figures[name] = 1e3 * float(np.median(cpu))
+            cpu = np.array(cpu)
+            figures[name] = 1e3 * float(np.median(cpu[estimated]))
+        figures['paced_percent'] = 100.0 * float(cpu.mean()) * rate_hz
     return figures
 
 
@@ -468,7 +474,7 @@ def _host_share(name, rate, host):
         return ''
     if name == 'estimator':
         return (f'; the update alone, paced at {rate:g} Hz here, is '
-                f"{costs['paced_ms'] * rate / 10:.1f} % ({costs['paced_ms']:.2f} ms a call, "
+                f"{costs['paced_percent']:.1f} % ({costs['paced_ms']:.2f} ms an estimate, "
                 f"{costs['back_to_back_ms']:.2f} ms back to back)")
     return f"; a bare pty reader at {rate:g} Hz here: {costs['pty_reader_percent']:.1f} %"
 
@@ -581,7 +587,8 @@ def main(argv=None):
     host = host_costs(bundle, [rate for rate in GOAL_CPU_PERCENT if rate in args.rates])
     for rate, costs in host.items():
         print(f"host at {rate:g} Hz: estimator update {costs['back_to_back_ms']:.2f} ms back to "
-              f"back, {costs['paced_ms']:.2f} ms paced at the rate; a bare pty reader "
+              f"back, {costs['paced_ms']:.2f} ms paced at the rate (an estimate), "
+              f"{costs['paced_percent']:.1f} % of a core in all; a bare pty reader "
               f"{costs['pty_reader_percent']:.1f} % of a core", flush=True)
     results, soak, pi_row = [], None, None
     with tempfile.TemporaryDirectory(prefix='lateral_line_bench_') as work_dir:

@@ -38,13 +38,18 @@ def simulated_frames(recording, rate_hz):
                         recording.gyro_radps[i]) for i in range(len(recording))]
 
 
-def simulated_stream(bundle, seconds, state=NOMINAL, seed=0):
-    """Return frames: the tare's still water, then ``seconds`` s of ``state`` with flow."""
+def simulated_stream(bundle, seconds, state=NOMINAL, seed=0, rate_hz=None):
+    """
+    Return frames: the tare's still water, then ``seconds`` s of ``state`` with flow.
+
+    ``rate_hz`` the board's frame rate (None: the bundle's).
+    """
     settings = bundle.pretreatment
+    rate_hz = rate_hz or settings.rate_hz
     lead_in_s = settings.tare_samples / settings.rate_hz
     schedule = Schedule.steady(state, seconds, lead_in_s=lead_in_s)
-    recording = FlumeSimulator(rate_hz=settings.rate_hz, seed=seed).run(schedule)
-    return simulated_frames(recording, settings.rate_hz), recording
+    recording = FlumeSimulator(rate_hz=rate_hz, seed=seed).run(schedule)
+    return simulated_frames(recording, rate_hz), recording
 
 
 def _warmup_frames(bundle):
