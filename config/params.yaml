@@ -22,7 +22,7 @@
     aggregation_samples: 25           # K predictions aggregated (25 = 0.5 s at 50 Hz)
     publish_rate_hz: 0.0              # 0 = publish every frame; else a fixed rate
     frame_id: base_link               # frame of relative_pose: the follower's body (REP-103)
-    tare_samples: 0                   # still-water frames averaged by a tare; 0 = the bundle's
+    tare_samples: 0                   # still-water samples averaged by a tare; 0 = the bundle's
     hydrostatic_compensation: true    # correct pressures for posture changes from the IMU gravity direction
     smoothing_sigma_s: 0.0            # 0 = the bundle's smoothing (any other value must equal it)
     smoothing_width_sigmas: 3.0       # checked against the bundle only when smoothing_sigma_s > 0

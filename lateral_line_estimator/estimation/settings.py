@@ -48,11 +48,11 @@ ESTIMATOR_PARAMETERS = (
     ParameterInfo('aggregation', f'aggregation of the last aggregation_samples predictions: '
                                  f'{list(AGGREGATIONS)}'),
     ParameterInfo('aggregation_samples', 'integer: predictions aggregated (K)', (1, 1000)),
-    ParameterInfo('publish_rate_hz', 'float (Hz): estimate publish rate; 0: every frame',
+    ParameterInfo('publish_rate_hz', 'float (Hz): estimate publish rate; 0: every estimate',
                   (0.0, 1000.0)),
     ParameterInfo('frame_id', 'frame of relative_pose: the follower body (REP-103)',
                   runtime=True),
-    ParameterInfo('tare_samples', 'integer: still-water frames averaged by a tare; 0: the '
+    ParameterInfo('tare_samples', 'integer: still-water samples averaged by a tare; 0: the '
                                   "bundle's", (0, 100_000)),
     ParameterInfo('hydrostatic_compensation',
                   'correct pressures for posture changes from the IMU gravity direction'),
