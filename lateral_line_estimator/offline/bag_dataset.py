@@ -7,8 +7,10 @@ topics (per sensor or the whole frame) and the rig's ground truth on
 simulates them with ``lateral-line record``. :func:`bag_rows` turns one bag into dataset
 rows (docs/datasets.md) by the robot's own path: the bag's frames as the
 estimator node gets them (:class:`~lateral_line_estimator.offline.bag_evaluation.BagFrames`),
-then the batch pretreatment ``pretreat_recording`` tared on the bag's first
-``tare_samples`` frames, its still-water lead-in, as the node tares at start.
+a faster rig's averaged to the pretreatment's rate as the estimator averages them
+(:class:`~lateral_line_estimator.estimation.decimation.FrameDecimator`), then the batch
+pretreatment ``pretreat_recording`` tared on the bag's first ``tare_samples`` samples,
+its still-water lead-in, as the node tares at start.
 
 Rows are the frames with the flow on, at least ``warmup_s`` after the flow started, the
 true states changed, or frames were lost: the wake, the smoothing and the attitude
@@ -20,6 +22,7 @@ one-at-a-time session belongs to.
 
 from dataclasses import dataclass, replace
 
+from lateral_line_estimator.estimation.decimation import FrameDecimator
 from lateral_line_estimator.estimation.pretreatment import (pretreat_recording,
                                                             PretreatmentSettings)
 from lateral_line_estimator.estimation.sample_rate import RATE_TOLERANCE
@@ -62,7 +65,8 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
     """
     Return the :class:`BagRows` of a bag with ground truth.
 
-    ``pretreatment`` forms the HPVs (its ``rate_hz`` must be the bag's frame rate);
+    ``pretreatment`` forms the HPVs (its ``rate_hz`` must be the bag's frame rate or a
+    whole fraction of it, to which the frames are averaged);
     ``warmup_s`` (s) is dropped after each start, change or gap (module docstring);
     ``namespace`` and ``input_topics`` choose the bag's topics as ``evaluate --bag``
     does; recordings are numbered from 0. A bag without ground truth or ``flow_on``, at
@@ -71,9 +75,11 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
     """
     if not warmup_s >= 0:
         raise ValueError(f'warmup_s must be >= 0, got {warmup_s}')
+    decimator = FrameDecimator(pretreatment.rate_hz, DEFAULTS.max_gap_s)
     with BagReader(bag_path, namespace) as bag:
         frames = BagFrames(bag, replace(DEFAULTS, input_topics=input_topics))
-        read = list(frames)
+        held = list(frames)
+    read = [sample for sample in map(decimator.push, held) if sample is not None]
     if not frames.truth:
         raise ValueError(f'{bag_path}: no ground truth (ground_truth/relative_states): a '
                          'dataset needs the true states of every frame (docs/bags.md)')
@@ -82,7 +88,7 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
                          'the flow runs, to tare in still water and keep the flow-on frames')
     tare = pretreatment.tare_samples
     if len(read) <= tare:
-        raise ValueError(f"{bag_path}: {len(read)} frames, not more than the tare's {tare}")
+        raise ValueError(f"{bag_path}: {len(read)} samples, not more than the tare's {tare}")
     stamps = np.array([frame.stamp_ns for frame in read], dtype=np.int64)
     periods = np.diff(stamps) * 1e-9 * pretreatment.rate_hz
     if abs(np.median(periods) - 1.0) > RATE_TOLERANCE:
@@ -91,7 +97,7 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
                          f'pretreatment is at {pretreatment.rate_hz:g} Hz')
     truth, flow = frames.truth_at(stamps)
     if flow[:tare].any():
-        raise ValueError(f'{bag_path}: the flow is on during the first {tare} frames, which '
+        raise ValueError(f'{bag_path}: the flow is on during the first {tare} samples, which '
                          'the tare averages: record a still-water lead-in first')
     accel = np.array([frame.accel_mps2 for frame in read], dtype=float)
     imu = np.hstack([accel, np.array([frame.gyro_radps for frame in read], dtype=float)])
@@ -114,7 +120,7 @@ def bag_rows(bag_path, pretreatment=PretreatmentSettings(), warmup_s=4.0, namesp
     numbers = np.unique(stretch[kept], return_inverse=True)[1]
     return BagRows(values=truth[kept], recording=numbers,
                    sample=since[kept] - warmup, hpv=hpv[kept], imu=imu[kept],
-                   frames=len(read))
+                   frames=len(held))
 
 
 def _why_no_row(bag_path, flow, changed, since, warmup_s, rate_hz):

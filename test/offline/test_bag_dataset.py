@@ -142,7 +142,7 @@ def test_bags_without_truth_or_flow_at_another_rate_or_without_still_water_are_r
                       if topic != FLOW_ON_TOPIC else type(message)(data=False))
     fast, flowing = tmp_path / 'fast', tmp_path / 'flowing'
     record_bag(fast, Schedule.steady(NOMINAL, 2.0, lead_in_s=1.2),
-               RecordSettings(rate_hz=2 * RATE_HZ, input_topics=('frame',)))
+               RecordSettings(rate_hz=1.2 * RATE_HZ, input_topics=('frame',)))
     record_bag(flowing, Schedule.steady(NOMINAL, 3.0, lead_in_s=0.5),
                RecordSettings(input_topics=('frame',)))
     with pytest.raises(ValueError, match='no ground truth'):
@@ -154,10 +154,33 @@ def test_bags_without_truth_or_flow_at_another_rate_or_without_still_water_are_r
         bag_rows(noisy, PRETREATMENT, WARMUP_S)
     with pytest.raises(ValueError, match='no row: the flow is never on'):
         bag_rows(still, PRETREATMENT, WARMUP_S)
-    with pytest.raises(ValueError, match='frames come at 100.0 Hz, the pretreatment is at 50'):
+    with pytest.raises(ValueError, match='frames come at 60.0 Hz, the pretreatment is at 50'):
         bag_rows(fast, PRETREATMENT)
-    with pytest.raises(ValueError, match='the flow is on during the first 50 frames'):
+    with pytest.raises(ValueError, match='the flow is on during the first 50 samples'):
         bag_rows(flowing, PRETREATMENT)
+
+
+def test_a_rig_at_four_times_the_rate_gives_the_same_recordings_averaged(session, tmp_path):
+    fast = tmp_path / 'fast'
+    record_bag(fast, Schedule.sweep('alpha', YAWS, STEP_S, lead_in_s=LEAD_IN_S),
+               RecordSettings(seed=3, rate_hz=4 * RATE_HZ, input_topics=('frame',)))
+    rows = bag_rows(fast, PRETREATMENT, WARMUP_S)
+    at_rate = bag_rows(session, PRETREATMENT, WARMUP_S)
+    assert rows.frames == pytest.approx(4 * at_rate.frames, abs=4)
+    assert rows.recordings == at_rate.recordings == len(YAWS)
+    for recording in range(len(YAWS)):
+        assert abs((rows.recording == recording).sum()
+                   - (at_rate.recording == recording).sum()) <= 1
+    assert np.unique(rows.values[:, STATES.index('alpha')]).tolist() == sorted(YAWS)
+
+    def mean_hpv(of):
+        return np.array([of.hpv[of.recording == k].mean(axis=0) for k in range(len(YAWS))])
+
+    # Each step's mean HPVs lie within a few Pa of that step's at the rate (yaw steps move
+    # them by 11 Pa or more), so the same wake reaches the forests.
+    distance = np.abs(mean_hpv(rows)[:, None] - mean_hpv(at_rate)[None]).max(axis=2)
+    assert distance.argmin(axis=1).tolist() == list(range(len(YAWS)))
+    assert distance.diagonal().max() < 3.0
 
 
 def train(data, out, protocol, state):
