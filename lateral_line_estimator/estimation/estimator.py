@@ -2,7 +2,8 @@
 The online estimator: one synchronised frame in, the current relative-state estimates out.
 
 ROS-free, so the node, bag replay, offline evaluation and the bench share one code path.
-Per frame: the bundle's pretreatment (tare, hydrostatic compensation from the IMU
+Per frame (per bundle period from a faster board, whose frames are averaged first:
+``estimation.decimation``): the bundle's pretreatment (tare, hydrostatic compensation from the IMU
 attitude, causal Gaussian smoothing) -> each state's features from its bundle
 :class:`~lateral_line_estimator.estimation.features.FeatureSpec` through ``StreamFeatures`` ->
 all states' forests in one :meth:`ForestSet.predict_one` pass -> optional aggregation of
