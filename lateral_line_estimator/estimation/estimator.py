@@ -1,17 +1,18 @@
 """
 The online estimator: one synchronised frame in, the current relative-state estimates out.
 
-ROS-free, so the node, bag replay, offline evaluation and the bench share one code path.
-Per frame (per bundle period from a faster board, whose frames are averaged first:
-``estimation.decimation``): the bundle's pretreatment (tare, hydrostatic compensation from the IMU
-attitude, causal Gaussian smoothing) -> each state's features from its bundle
-:class:`~lateral_line_estimator.estimation.features.FeatureSpec` through ``StreamFeatures`` ->
-all states' forests in one :meth:`ForestSet.predict_one` pass -> optional aggregation of
-the last K per-sample predictions (median or mean) -> :class:`Estimate` per state with
-its flags. Units are SI throughout: Pa in, each state's unit out (m, rad, Hz). With a
-mixture bundle (``estimation.mixture``) the gates run first, then only the forests of
-the experts they picked, and each state's estimate comes from the expert its gate picks,
-held for the gate's hold times (``ExpertHold``; restarted with the feature windows).
+ROS-free, so the node, bag replay, offline evaluation and the bench share one code path. Per
+frame (per bundle period from a faster board, whose frames are averaged first:
+``estimation.decimation``): the bundle's pretreatment (tare, hydrostatic compensation from
+the IMU attitude, causal Gaussian smoothing) -> each state's features from its bundle
+:class:`~lateral_line_estimator.estimation.features.FeatureSpec` through ``StreamFeatures``
+-> all states' forests in one :meth:`ForestSet.predict_vector` level loop -> optional
+aggregation of the last K per-sample predictions (median or mean) -> :class:`Estimate` per
+state with its flags. Units are SI throughout: Pa in, each state's unit out (m, rad, Hz).
+With a mixture bundle (``estimation.mixture``) the gates run in one loop with the experts
+that answered the last frame, then any expert they newly pick, and each state's estimate
+comes from the expert its gate picks, held for the gate's hold times if its manifest gives
+any (``ExpertHold``; restarted with the feature windows).
 """
 
 from collections import deque
