@@ -9,8 +9,13 @@ values, ``input_topics: frame``) and spins it with that executor: ``direct``
 (the package's ``nodes.executor.DirectExecutor``, what the nodes run on), ``single``
 (``SingleThreadedExecutor``, what ``rclpy.spin`` uses), ``multi``
 (``MultiThreadedExecutor``, 2 threads) or ``events`` (``rclpy.experimental.EventsExecutor``,
-the C++ events executor). This process publishes ``lateral_line/frame`` messages at
-``--rate-hz`` and, once the estimates flow, calls the node's ``tare`` service and reads
+the C++ events executor). ``no-update`` is ``direct`` with the estimator's update
+replaced by one that returns valid estimates at once: the same node, subscription,
+decoding, services and publications, so its figure is what the ROS layer costs per
+frame, and its difference to ``direct`` is the update's share. This process publishes
+``lateral_line/frame`` messages at ``--rate-hz``, subscribes to ``relative_pose`` and
+``relative_estimates`` (so the node builds and sends both, as for a formation
+controller) and, once the estimates flow, calls the node's ``tare`` service and reads
 a parameter (``get_parameters``): an executor that serves neither cannot run the node.
 Figures: the child's user + system CPU (psutil) over the window, % of one core; the
 estimates received; whether the service calls were answered.
@@ -26,7 +31,16 @@ import psutil
 
 #: Seconds of frames before measuring (discovery, bundle load, tare).
 WARMUP_S = 4.0
-EXECUTORS = ('direct', 'single', 'multi', 'events')
+EXECUTORS = ('direct', 'single', 'multi', 'events', 'no-update')
+
+
+def _skip_updates(node):
+    """Make the node's estimator answer every frame with valid estimates, computing nothing."""
+    from lateral_line_estimator.estimation.estimator import Estimate, EstimateSet
+    from lateral_line_estimator.layout import STATE_SPECS
+
+    estimates = {state: Estimate(STATE_SPECS[state].nominal, 0.01) for state in node.estimator.states}
+    node.estimator.update = lambda frame: EstimateSet(frame.stamp_ns, estimates)
 
 
 def child(kind):
@@ -41,12 +55,14 @@ def child(kind):
     rclpy.init(args=['--ros-args', '--params-file', str(default_params_file()),
                      '-r', '__ns:=/executor_bench'])
     node = EstimatorNode()
+    if kind == 'no-update':
+        _skip_updates(node)
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
         executor = EventsExecutor()
     elif kind == 'multi':
         executor = MultiThreadedExecutor(num_threads=2)
-    elif kind == 'direct':
+    elif kind in ('direct', 'no-update'):
         executor = DirectExecutor()
     else:
         executor = SingleThreadedExecutor()
@@ -86,6 +102,8 @@ def measure(kind, rate_hz, seconds):
     received = []
     node.create_subscription(PoseWithCovarianceStamped, 'relative_pose',
                              lambda message: received.append(time.monotonic()), 100)
+    # What a formation controller reads: without a subscriber the node would not build it.
+    node.create_subscription(PointCloud2, 'relative_estimates', lambda message: None, 100)
     publisher = node.create_publisher(PointCloud2, FRAME_TOPIC, qos_profile_sensor_data)
     frame = FrameMessage('lateral_line/array')
     try:
