@@ -39,7 +39,8 @@ def _skip_updates(node):
     from lateral_line_estimator.estimation.estimator import Estimate, EstimateSet
     from lateral_line_estimator.layout import STATE_SPECS
 
-    estimates = {state: Estimate(STATE_SPECS[state].nominal, 0.01) for state in node.estimator.states}
+    estimates = {state: Estimate(STATE_SPECS[state].nominal, 0.01)
+                 for state in node.estimator.states}
     node.estimator.update = lambda frame: EstimateSet(frame.stamp_ns, estimates)
 
 
