@@ -630,7 +630,7 @@ class OnlineEstimator:
                 if flag & _SENSOR_MISSING:
                     chosen = gate.experts.index(gate.fallback)
                 else:
-                    chosen = self._holds[row].choose(int(gate.choose(means[row])), stamp_ns)
+                    chosen = self._holds[row].choose(gate.choose_one(means[row]), stamp_ns)
                 decided[row] = (chosen, 0)
         chosen, flag = decided[row]
         self.experts[state] = None if flag else gate.experts[chosen]

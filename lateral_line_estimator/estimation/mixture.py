@@ -23,6 +23,7 @@ the study's protocol to the gate although the joint expert is the better one the
 """
 
 from dataclasses import dataclass, field
+import math
 
 from lateral_line_estimator.estimation.features import FeatureSpec
 from lateral_line_estimator.estimation.forest import PackedForest
@@ -60,12 +61,18 @@ class ExpertGate:
     #: The gate's output is a share, not a state: it publishes no std.
     uncertainty = UNCALIBRATED
 
+    def choose_one(self, gate_value):
+        """Return the index into :attr:`experts` for one gate value; NaN picks the fallback."""
+        if not math.isfinite(gate_value):
+            return self.experts.index(self.fallback)
+        return 0 if gate_value >= self.threshold else 1
+
     def choose(self, gate_values):
-        """Return per gate value the index into :attr:`experts`; NaN picks the fallback."""
+        """Return :meth:`choose_one` of every gate value, in the shape of ``gate_values``."""
+        # One rule for the estimator's frames and for batches: no numpy version to drift.
         values = np.asarray(gate_values, dtype=float)
-        with np.errstate(invalid='ignore'):
-            chosen = np.where(values >= self.threshold, 0, 1)
-        return np.where(np.isfinite(values), chosen, self.experts.index(self.fallback))
+        return np.array([self.choose_one(value) for value in values.ravel().tolist()],
+                        dtype=np.intp).reshape(values.shape)
 
 
 class ExpertHold:
