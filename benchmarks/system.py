@@ -69,6 +69,7 @@ import tempfile
 import time
 import uuid
 
+from lateral_line_estimator.sim.send_log import clock_start_ns, frame_indices, read_send_log
 import numpy as np
 import psutil
 
@@ -95,22 +96,6 @@ DEFAULT_BOARD_STATE = ('alpha=0.35',)
 IN_FLIGHT_S = 1.0
 
 
-def read_send_log(path):
-    """Return the rows (seq, send ns) of a ``virtual_stm32 --send-log`` file."""
-    with open(path, encoding='ascii') as stream:
-        rows = [line.split() for line in stream if line.strip()]
-    return np.array(rows, dtype=np.int64).reshape(-1, 2)
-
-
-def unwrap_seq(seq):
-    """Return frame indices from u16 sequence numbers (board count from 0, in order)."""
-    seq = np.asarray(seq, dtype=np.int64)
-    if len(seq) == 0:
-        return seq
-    steps = np.diff(seq) % 65536
-    return seq[0] + np.concatenate(([0], np.cumsum(steps)))
-
-
 def frame_figures(sends, poses, rate_hz, start_ns, end_ns, frames_per_estimate=1):
     """
     Return the frame counts and latencies (ms) of the frames sent in [start_ns, end_ns).
@@ -119,12 +104,11 @@ def frame_figures(sends, poses, rate_hz, start_ns, end_ns, frames_per_estimate=1
     of the estimates, ``frames_per_estimate`` the frames the estimator averages into one
     sample (:func:`frames_per_estimate`).
     """
-    index = unwrap_seq(sends[:, 0])
+    index = frame_indices(sends[:, 0])
     sent_ns = sends[:, 1]
     period_ns = 1e9 / rate_hz
-    # The board sends frame k at start + k periods, or later when it falls behind; the
-    # driver stamps it start + k periods + its smallest latency.
-    board_start_ns = np.min(sent_ns - index * period_ns)
+    # The driver stamps frame k the board's start + k periods + its smallest latency.
+    board_start_ns = clock_start_ns(sends, rate_hz)
     pose_index = np.rint((poses[:, 1] - board_start_ns) / period_ns).astype(np.int64)
     in_window = (sent_ns >= start_ns) & (sent_ns < end_ns)
     position = np.clip(np.searchsorted(index, pose_index), 0, len(index) - 1)

@@ -13,6 +13,7 @@ import uuid
 
 from lateral_line_estimator.nodes.estimate_monitor import EstimateMonitor
 from lateral_line_estimator.offline.stack import FollowerStack
+from lateral_line_estimator.sim.send_log import clock_start_ns, read_send_log
 import numpy as np
 
 
@@ -23,6 +24,15 @@ LEAD_IN_S = 3.0
 DRIVER_PARAMETERS = {'reconnect_period_s': 0.2}
 STARTUP_TIMEOUT_S = 60.0
 YAW_RAD = 0.35
+#: virtual_stm32's frame rate without --rate-hz.
+BOARD_RATE_HZ = 50.0
+
+
+def _rate_hz(board_options):
+    """Return the frame rate (Hz) ``virtual_stm32`` runs at with these options."""
+    if '--rate-hz' in board_options:
+        return float(board_options[board_options.index('--rate-hz') + 1])
+    return BOARD_RATE_HZ
 
 
 class Followers:
@@ -38,7 +48,7 @@ class Followers:
             for name, namespace in self.namespaces.items()}
         self._name_of = {namespace: name for name, namespace in self.namespaces.items()}
         self.received = {name: [] for name in names}
-        self.board_start_ns = {}
+        self._board_start_ns, self.board_rate_hz = {}, {}
         self.monitor = EstimateMonitor(list(self.namespaces.values()),
                                        on_states=self._on_states)
 
@@ -61,15 +71,15 @@ class Followers:
             assert time.monotonic() < deadline, 'estimators did not come up'
             time.sleep(0.05)
         for name, options in board_options.items():
-            self.stacks[name].start_board(['--lead-in-s', str(LEAD_IN_S), *options], wait_s=0)
-        # The boards start in parallel; each one's clock starts as it prints its terminal.
+            self.stacks[name].start_board(
+                ['--lead-in-s', str(LEAD_IN_S), '--send-log', str(self._send_log(name)),
+                 *options], wait_s=0)
+        # The boards start in parallel; their clocks come from their send logs (series).
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
-        while len(self.board_start_ns) < len(board_options):
-            for name in board_options:
-                if name not in self.board_start_ns and self.stacks[name].board_started():
-                    self.board_start_ns[name] = time.time_ns()
+        while not all(self.stacks[name].board_started() for name in board_options):
             assert time.monotonic() < deadline, 'boards did not start'
-            time.sleep(0.005)
+            time.sleep(0.01)
+        self.board_rate_hz = {name: _rate_hz(options) for name, options in board_options.items()}
 
     def run_for(self, seconds, until=None, timeout_s=STARTUP_TIMEOUT_S):
         """
@@ -84,9 +94,25 @@ class Followers:
             assert time.monotonic() < deadline + timeout_s, f'{until} did not come true'
             time.sleep(0.1)
 
+    def _send_log(self, name):
+        return self.stacks[name].work_dir / 'sends.txt'
+
+    def board_start_ns(self, name):
+        """
+        Return the system time (ns) of board ``name``'s time 0, from its send log.
+
+        Not the moment its start was noticed here: this process shares two cores with
+        the stacks, and a poll that came late shifted every board time by as much.
+        """
+        if name not in self._board_start_ns:
+            self._board_start_ns[name] = clock_start_ns(read_send_log(self._send_log(name)),
+                                                        self.board_rate_hz[name])
+        return self._board_start_ns[name]
+
     def series(self, name, state):
         """Return (board time s, value) arrays of ``state`` as received from ``name``."""
-        rows = [((receive_ns - self.board_start_ns[name]) * 1e-9, values[state])
+        start_ns = self.board_start_ns(name)
+        rows = [((receive_ns - start_ns) * 1e-9, values[state])
                 for receive_ns, values, _ in self.received[name]]
         times, values = (np.array(column, dtype=float) for column in zip(*rows))
         return times, values

@@ -11,6 +11,7 @@ import time
 from lateral_line_estimator.commands.virtual_stm32 import main
 from lateral_line_estimator.driver.protocol import make_parser
 from lateral_line_estimator.layout import SENSORS, state_from_assignments
+from lateral_line_estimator.sim.send_log import clock_start_ns, frame_indices, read_send_log
 import numpy as np
 import pytest
 import serial
@@ -169,3 +170,24 @@ def test_pseudo_terminal_streams_in_real_time_and_survives_an_unplug(tmp_path):
         assert process.wait(timeout=10) == 0
     stats = json.loads(Path(stats_path).read_text())
     assert stats['unplugs'] == 1 and stats['frames_sent'] >= 60
+
+
+def test_send_log_gives_the_real_time_board_s_clock_start(tmp_path):
+    link, log = tmp_path / 'board', tmp_path / 'sends.txt'
+    before_ns = time.time_ns()
+    process, _ = start_board('--lead-in-s', '0.5', '--link', str(link), '--send-log', str(log))
+    try:
+        port = serial.Serial(str(link), timeout=0.1)
+        parser, frames = make_parser(), []
+        while len(frames) < 50:
+            frames += parser.feed(port.read(4096))
+        port.close()
+    finally:
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(timeout=10) == 0
+    rows = read_send_log(log)
+    start_ns = clock_start_ns(rows, 50.0)
+    assert before_ns <= start_ns <= rows[0, 1]
+    # Each frame goes out at its due time from that start, or later, never earlier.
+    late_ns = rows[:, 1] - (start_ns + frame_indices(rows[:, 0]) * 20_000_000)
+    assert late_ns.min() == 0 and np.median(late_ns) < 5_000_000
