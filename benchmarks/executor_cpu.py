@@ -13,12 +13,15 @@ the C++ events executor). ``no-update`` is ``direct`` with the estimator's updat
 replaced by one that returns valid estimates at once: the same node, subscription,
 decoding, services and publications, so its figure is what the ROS layer costs per
 frame, and its difference to ``direct`` is the update's share. This process publishes
-``lateral_line/frame`` messages at ``--rate-hz``, subscribes to ``relative_pose`` and
+the simulated flume's frames (nominal state, after the tare's still water) as
+``lateral_line/frame`` messages at ``--rate-hz``, measures once the node's tare and
+feature windows are past, subscribes to ``relative_pose`` and
 ``relative_estimates`` (so the node builds and sends both, as for a formation
 controller) and, once the estimates flow, calls the node's ``tare`` service and reads
 a parameter (``get_parameters``): an executor that serves neither cannot run the node.
 Figures: the child's user + system CPU (psutil) over the window, % of one core; the
-estimates received; whether the service calls were answered.
+estimates received, and how many of them had every state valid (``relative_estimates``
+flags 0); whether the service calls were answered.
 """
 
 import argparse
@@ -29,7 +32,8 @@ import time
 
 import psutil
 
-#: Seconds of frames before measuring (discovery, bundle load, tare).
+#: Seconds of frames before measuring, at least (discovery, bundle load); longer when the
+#: bundle's tare and feature windows need it.
 WARMUP_S = 4.0
 EXECUTORS = ('direct', 'single', 'multi', 'events', 'no-update')
 
@@ -82,7 +86,11 @@ def child(kind):
 def measure(kind, rate_hz, seconds):
     """Run one executor's child, feed it, return its figures."""
     from geometry_msgs.msg import PoseWithCovarianceStamped
+    from lateral_line_estimator.estimation.bundle import load_bundle
+    from lateral_line_estimator.offline.estimator_bench import simulated_stream, warmup_frames
+    from lateral_line_estimator.paths import default_models_dir
     from lateral_line_estimator.frame_record import FRAME_TOPIC
+    from lateral_line_estimator.nodes.estimate_messages import decode_relative_estimates
     from lateral_line_estimator.nodes.frame_message import FrameMessage
     from lateral_line_estimator.nodes.service_call import call
     import rclpy
@@ -92,6 +100,11 @@ def measure(kind, rate_hz, seconds):
     from sensor_msgs.msg import PointCloud2
     from std_srvs.srv import Trigger
 
+    # The simulated flume at its nominal state after the tare's still water: measuring
+    # starts once the node's tare and feature windows are past, so it estimates every state.
+    bundle = load_bundle(default_models_dir())
+    warmup_s = max(WARMUP_S, warmup_frames(bundle) / bundle.pretreatment.rate_hz + 1.0)
+    frames, _ = simulated_stream(bundle, warmup_s + seconds + 1.0, rate_hz=rate_hz)
     process = subprocess.Popen([sys.executable, __file__, '--child', kind],
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     context = rclpy.Context()
@@ -100,11 +113,14 @@ def measure(kind, rate_hz, seconds):
                              context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    received = []
+    received, valid = [], []
     node.create_subscription(PoseWithCovarianceStamped, 'relative_pose',
                              lambda message: received.append(time.monotonic()), 100)
     # What a formation controller reads: without a subscriber the node would not build it.
-    node.create_subscription(PointCloud2, 'relative_estimates', lambda message: None, 100)
+    node.create_subscription(
+        PointCloud2, 'relative_estimates',
+        lambda message: valid.append(all(
+            flags == 0 for _, _, flags in decode_relative_estimates(message).values())), 100)
     publisher = node.create_publisher(PointCloud2, FRAME_TOPIC, qos_profile_sensor_data)
     frame = FrameMessage('lateral_line/array')
     try:
@@ -116,21 +132,22 @@ def measure(kind, rate_hz, seconds):
         period_s, start = 1.0 / rate_hz, time.monotonic()
         cpu_before = window_start = None
         index = 0
-        while time.monotonic() - start < WARMUP_S + seconds:
-            now_ns = node.get_clock().now()
+        while time.monotonic() - start < warmup_s + seconds:
+            sample = frames[min(index, len(frames) - 1)]
             publisher.publish(frame.fill(
-                now_ns.to_msg(), [101325.0 + 5.0 * ((index + k) % 7) for k in range(9)],
-                [True] * 9, (0.0, 0.1, 9.8), (0.01, 0.0, 0.02), True))
+                node.get_clock().now().to_msg(), sample.pressure_pa.tolist(), [True] * 9,
+                sample.accel_mps2.tolist(), sample.gyro_radps.tolist(), True))
             index += 1
-            if cpu_before is None and time.monotonic() - start >= WARMUP_S:
+            if cpu_before is None and time.monotonic() - start >= warmup_s:
                 cpu_before, window_start = sum(child_process.cpu_times()[:2]), time.monotonic()
-                received_before = len(received)
+                received_before, valid_before = len(received), len(valid)
             wake = start + index * period_s
             while time.monotonic() < wake:
                 executor.spin_once(timeout_sec=max(0.0, wake - time.monotonic()))
         elapsed = time.monotonic() - window_start
         cpu = 100.0 * (sum(child_process.cpu_times()[:2]) - cpu_before) / elapsed
         estimates = len(received) - received_before
+        valid_estimates = sum(valid[valid_before:])
         answered = []
         for srv_type, name, request in (
                 (Trigger, 'tare', Trigger.Request()),
@@ -149,7 +166,8 @@ def measure(kind, rate_hz, seconds):
         node.destroy_node()
         context.try_shutdown()
     return {'executor': kind, 'cpu_percent': cpu, 'frames': int(seconds * rate_hz),
-            'estimates': estimates, 'tare_answered': answered[0],
+            'estimates': estimates, 'valid_estimates': valid_estimates,
+            'tare_answered': answered[0],
             'parameters_answered': answered[1], 'exit_code': process.returncode}
 
 
@@ -167,12 +185,13 @@ def main(argv=None):
         return 0
     print(f'{psutil.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f}; '
           f'{args.rate_hz:g} Hz for {args.seconds:g} s per executor', flush=True)
-    print(f"{'executor':>10}{'CPU %':>8}{'frames':>8}{'estimates':>11}{'tare':>6}"
+    print(f"{'executor':>10}{'CPU %':>8}{'frames':>8}{'estimates':>11}{'valid':>7}{'tare':>6}"
           f"{'params':>8}{'exit':>6}")
     for kind in args.executors:
         row = measure(kind, args.rate_hz, args.seconds)
         print(f"{row['executor']:>10}{row['cpu_percent']:8.1f}{row['frames']:8d}"
-              f"{row['estimates']:11d}{'yes' if row['tare_answered'] else 'NO':>6}"
+              f"{row['estimates']:11d}{row['valid_estimates']:7d}"
+              f"{'yes' if row['tare_answered'] else 'NO':>6}"
               f"{'yes' if row['parameters_answered'] else 'NO':>8}{row['exit_code']:6d}",
               flush=True)
     return 0

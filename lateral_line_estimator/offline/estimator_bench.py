@@ -52,7 +52,8 @@ def simulated_stream(bundle, seconds, state=NOMINAL, seed=0, rate_hz=None):
     return simulated_frames(recording, rate_hz), recording
 
 
-def _warmup_frames(bundle):
+def warmup_frames(bundle):
+    """Return the frames, at the bundle's rate, before it estimates every state (tare, windows)."""
     settings = bundle.pretreatment
     return settings.tare_samples + max(model.warmup_samples(settings.rate_hz)
                                        for model in bundle.models.values())
@@ -111,7 +112,7 @@ def bench(models_dir, updates=200, seed=0):
     bundle = load_bundle(models_dir)
     load_s = time.perf_counter() - start
     settings = bundle.pretreatment
-    warmup_count = _warmup_frames(bundle)
+    warmup_count = warmup_frames(bundle)
     frames, _ = simulated_stream(bundle, (warmup_count + updates) / settings.rate_hz + 1.0,
                                  seed=seed)
     warmup, timed = frames[:warmup_count], frames[warmup_count:warmup_count + updates]
@@ -168,7 +169,7 @@ def aggregation_study(models_dir, seed=0, seconds=20.0):
                                 for k in STUDY_WINDOWS]
     errors = {(state, *variant): [] for state in bundle.models for variant in variants}
     delays = {}
-    skip = _warmup_frames(bundle)
+    skip = warmup_frames(bundle)
     for state in bundle.models:
         low, middle, high = _state_values(state)
         for index, value in enumerate((low, middle, high)):
