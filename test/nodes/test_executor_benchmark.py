@@ -1,4 +1,4 @@
-"""``benchmarks/executor_cpu.py``: its ``no-update`` node is the estimator node, minus the update."""
+"""``benchmarks/executor_cpu.py``: its ``no-update`` node, the estimator node minus its update."""
 
 from support.scripts import load_script
 
