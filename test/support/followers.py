@@ -103,6 +103,7 @@ class Followers:
 
         Not the moment its start was noticed here: this process shares two cores with
         the stacks, and a poll that came late shifted every board time by as much.
+        Ask once the boards have stopped (:meth:`close`), when their logs are complete.
         """
         if name not in self._board_start_ns:
             self._board_start_ns[name] = clock_start_ns(read_send_log(self._send_log(name)),
