@@ -87,12 +87,12 @@ def measure(kind, rate_hz, seconds):
     """Run one executor's child, feed it, return its figures."""
     from geometry_msgs.msg import PoseWithCovarianceStamped
     from lateral_line_estimator.estimation.bundle import load_bundle
-    from lateral_line_estimator.offline.estimator_bench import simulated_stream, warmup_frames
-    from lateral_line_estimator.paths import default_models_dir
     from lateral_line_estimator.frame_record import FRAME_TOPIC
     from lateral_line_estimator.nodes.estimate_messages import decode_relative_estimates
     from lateral_line_estimator.nodes.frame_message import FrameMessage
     from lateral_line_estimator.nodes.service_call import call
+    from lateral_line_estimator.offline.estimator_bench import simulated_stream, warmup_frames
+    from lateral_line_estimator.paths import default_models_dir
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
